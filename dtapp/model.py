@@ -26,7 +26,6 @@ SQRT2 = math.sqrt(2.0)
 SQRT3 = math.sqrt(3.0)
 
 Extensions = Mapping[str, Any]
-_NO_EXTENSIONS: Extensions = {}
 
 
 @dataclass(frozen=True)
@@ -46,7 +45,7 @@ class Grid:
     voxel_size: float = 1.0
     corner_cutting: bool = True
     geo: GeoOrigin | None = None
-    extensions: Extensions = field(default=_NO_EXTENSIONS, compare=False)
+    extensions: Extensions = field(default_factory=dict, compare=False)
 
     @property
     def n_voxels(self) -> int:
@@ -74,7 +73,7 @@ class VoxelSet:
 
     voxels: NDArray[np.int64] = field(default_factory=lambda: _empty_int(3))
     boxes: NDArray[np.int64] = field(default_factory=lambda: _empty_int(6))
-    extensions: Extensions = field(default=_NO_EXTENSIONS, compare=False)
+    extensions: Extensions = field(default_factory=dict, compare=False)
 
     def mask(self, shape: tuple[int, int, int]) -> NDArray[np.bool_]:
         """Boolean occupancy grid of this set."""
@@ -111,7 +110,7 @@ class NoFlyZone:
     region: VoxelSet
     t_start: float
     t_end: float
-    extensions: Extensions = field(default=_NO_EXTENSIONS, compare=False)
+    extensions: Extensions = field(default_factory=dict, compare=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,7 +168,7 @@ class Scenario:
     obstacles: VoxelSet = field(default_factory=VoxelSet)
     no_fly_zones: tuple[NoFlyZone, ...] = ()
     time_origin: str | None = None
-    extensions: Extensions = field(default=_NO_EXTENSIONS, compare=False)
+    extensions: Extensions = field(default_factory=dict, compare=False)
 
     @cached_property
     def obstacle_mask(self) -> NDArray[np.bool_]:
@@ -189,7 +188,7 @@ class UavPath:
     uav: str
     cells: NDArray[np.int64]
     times: NDArray[np.float64]
-    extensions: Extensions = field(default=_NO_EXTENSIONS, compare=False)
+    extensions: Extensions = field(default_factory=dict, compare=False)
 
     def __len__(self) -> int:
         return len(self.times)
@@ -205,7 +204,7 @@ class Solution:
     rejected: tuple[str, ...] = ()
     reasons: Mapping[str, str] = field(default_factory=dict)
     stats: Mapping[str, Any] = field(default_factory=dict)
-    extensions: Extensions = field(default=_NO_EXTENSIONS, compare=False)
+    extensions: Extensions = field(default_factory=dict, compare=False)
 
 
 def octile3d(a: NDArray[np.int64], b: NDArray[np.int64]) -> NDArray[np.float64]:

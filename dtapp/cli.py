@@ -1,0 +1,249 @@
+"""The ``dtapp`` command line: ``validate``, ``generate``, ``plan`` and ``plugins``.
+
+Bad input gets one line on stderr naming the offending JSON path or flag and exit code 2,
+never a traceback; output files are written atomically. Machine-readable output (``--json``,
+``-o -``) goes to stdout, everything else to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import typing
+from collections.abc import Sequence
+from typing import Any, NoReturn
+
+from dtapp import jsontext
+from dtapp.errors import DtappError
+
+EXIT_OK = 0
+EXIT_INVALID = 1
+EXIT_USAGE = 2
+EXIT_UNAVAILABLE = 3
+EXIT_INTERRUPTED = 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line: ``dtapp plan: error: ...``."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from dtapp.plugins import default_parts
+
+    parts = default_parts()
+    parser = _Parser(
+        prog="dtapp",
+        description="Preflight 4D planning for fleets of delivery UAVs (DTAPP-IICR).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    val = sub.add_parser("validate", help="check a plan against its scenario (FORMATS.md)")
+    val.add_argument("scenario", help="dtapp-scenario/1 JSON file")
+    val.add_argument("solution", help="dtapp-solution/1 JSON file")
+    val.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
+    val.add_argument(
+        "--checker",
+        default="taichi",
+        choices=parts["conflict-checker"].names(),
+        help="fleet conflict checker (default: taichi)",
+    )
+
+    gen = sub.add_parser("generate", help="write a scenario of the paper's Section 5")
+    gens = gen.add_subparsers(dest="generator", required=True, parser_class=_Parser)
+    for part in parts["generator"]:
+        generator = part.factory()
+        g = gens.add_parser(part.name, help=part.description, description=part.description)
+        _add_config_flags(g, generator.config_type)
+        g.add_argument("-o", "--output", required=True, help="output file ('-' for stdout)")
+
+    plan = sub.add_parser("plan", help="plan every UAV's 4D roundtrip")
+    source = plan.add_mutually_exclusive_group(required=True)
+    source.add_argument("scenario", nargs="?", help="dtapp-scenario/1 JSON file")
+    source.add_argument("--example", choices=EXAMPLES, help="plan a built-in example scenario")
+    plan.add_argument("-o", "--output", required=True, help="solution file to write")
+    plan.add_argument("--solver", default="dtapp-iicr", help="multi-agent solver")
+    plan.add_argument("--planner", default="sfipp-st", help="single-agent planner")
+    plan.add_argument("--pruning", default="directional", help="neighbour pruning rule")
+    plan.add_argument("--neighbourhood", default="collision-graph", help="LNS neighbourhood")
+    plan.add_argument("--neighbourhood-size", type=_positive_int, default=10, help="LNS N")
+    plan.add_argument("--time-limit", type=_positive, default=300.0, help="seconds (default 300)")
+    plan.add_argument("--seed", type=_non_negative_int, default=0, help="random seed")
+    plan.add_argument("--max-iterations", type=_non_negative_int, default=None, help="LNS cap")
+    plan.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+    sub.add_parser("plugins", help="list every registered part by kind")
+    return parser
+
+
+EXAMPLES: dict[str, tuple[str, dict[str, Any]]] = {
+    "mcs-100": ("mcs", {"agents": 100, "seed": 1}),
+    "mcs-10": ("mcs", {"agents": 10, "seed": 1}),
+    "city-50": ("city", {"agents": 50, "seed": 1}),
+}
+"""Built-in examples: name -> (generator, config fields)."""
+
+
+def _add_config_flags(parser: argparse.ArgumentParser, config_type: type[Any]) -> None:
+    hints = typing.get_type_hints(config_type)
+    for f in dataclasses.fields(config_type):
+        flag = "--" + f.name.replace("_", "-")
+        kind = hints[f.name]
+        default = f.default
+        help_text = f.metadata.get("help", "")
+        if typing.get_origin(kind) is typing.Literal:
+            choices = list(typing.get_args(kind))
+            parser.add_argument(flag, dest=f.name, choices=choices, default=default, help=help_text)
+        elif kind is bool:
+            parser.add_argument(
+                flag, dest=f.name, action=argparse.BooleanOptionalAction, default=default, help=help_text
+            )
+        else:
+            parser.add_argument(
+                flag, dest=f.name, type=kind, default=default, help=f"{help_text} (default {default})"
+            )
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from dtapp.io import load_scenario, load_solution
+    from dtapp.plugins import default_parts
+    from dtapp.validate import validate
+
+    scenario = load_scenario(args.scenario)
+    solution = load_solution(args.solution)
+    checker = default_parts()["conflict-checker"].create(args.checker)
+    report = validate(scenario, solution, checker)
+    if args.json:
+        sys.stdout.write(json.dumps(report.to_json(), indent=2) + "\n")
+    else:
+        for warning in report.warnings:
+            print(f"warning: {warning}", file=sys.stderr)
+        for violation in report.violations:
+            print(violation)
+        ratio = report.flowtime_ratio
+        verdict = "valid" if report.valid else f"INVALID ({len(report.violations)} violations)"
+        print(
+            f"{verdict}: {report.n_paths}/{report.n_uavs} UAVs planned, "
+            f"{len(report.conflicting_pairs)} conflicting pairs, flowtime {report.flowtime:.3f} s "
+            f"({ratio:.4f} x lower bound {report.lower_bound:.3f} s), makespan {report.makespan:.3f} s, "
+            f"take-off delay median {report.takeoff_delay['median']:.3f} s "
+            f"max {report.takeoff_delay['max']:.3f} s"
+        )
+    return EXIT_OK if report.valid else EXIT_INVALID
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from dtapp.atomic import write_text_atomic
+    from dtapp.io import scenario_to_json
+    from dtapp.plugins import default_parts
+
+    generator = default_parts()["generator"].create(args.generator)
+    fields = {f.name: getattr(args, f.name) for f in dataclasses.fields(generator.config_type)}
+    try:
+        config = generator.config_type(**fields)
+        scenario = generator.generate(config)
+    except ValueError as err:
+        raise DtappError(str(err)) from None
+    text = jsontext.dumps(scenario_to_json(scenario))
+    if args.output == "-":
+        sys.stdout.write(text)
+    else:
+        write_text_atomic(args.output, text)
+        print(f"wrote {args.output}: {scenario.name}, {len(scenario.fleet)} UAVs", file=sys.stderr)
+    return EXIT_OK
+
+
+def example_scenario(name: str) -> Any:
+    """The built-in example scenario ``name`` (see :data:`EXAMPLES`)."""
+    from dtapp.plugins import default_parts
+
+    generator_name, fields = EXAMPLES[name]
+    generator = default_parts()["generator"].create(generator_name)
+    return generator.generate(generator.config_type(**fields))
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from dtapp.io import load_scenario
+    from dtapp.plugins import default_parts
+
+    scenario = example_scenario(args.example) if args.example else load_scenario(args.scenario)
+    solvers = default_parts()["solver"]
+    if len(solvers) == 0:
+        print(
+            f"dtapp plan: planning is not available yet (no solver is registered); "
+            f"{scenario.name or 'the scenario'} was read and checked, nothing was written",
+            file=sys.stderr,
+        )
+        return EXIT_UNAVAILABLE
+    solvers.get(args.solver)  # names the unknown solver as an error
+    print("dtapp plan: planning is not available yet; nothing was written", file=sys.stderr)
+    return EXIT_UNAVAILABLE
+
+
+def _cmd_plugins(args: argparse.Namespace) -> int:
+    from dtapp.plugins import KINDS, default_parts
+
+    parts = default_parts()
+    for kind in KINDS:
+        registry = parts[kind]
+        print(f"{kind}:")
+        if len(registry) == 0:
+            print("  (none registered)")
+        for part in registry:
+            print(f"  {part.name:<20} {part.description}  [{part.plugin}]")
+    return EXIT_OK
+
+
+COMMANDS = {
+    "validate": _cmd_validate,
+    "generate": _cmd_generate,
+    "plan": _cmd_plan,
+    "plugins": _cmd_plugins,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``dtapp`` console script; returns the exit code."""
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        return COMMANDS[args.command](args)
+    except SystemExit as done:
+        return done.code if isinstance(done.code, int) else EXIT_USAGE
+    except DtappError as err:
+        print(f"dtapp: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("dtapp: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return EXIT_OK
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,22 @@
+"""Errors dtapp reports to its users: one line, starting with where the problem is."""
+
+from __future__ import annotations
+
+
+class DtappError(Exception):
+    """Base of every error dtapp reports as a one-line message (CLI exit code 2)."""
+
+
+class ScenarioError(DtappError, ValueError):
+    """A scenario that cannot be read or breaks a rule of ``dtapp-scenario/1``.
+
+    The message starts with the JSON path of the first offending value, e.g.
+    ``uavs[12].speed: must be > 0, got -1``.
+    """
+
+
+class SolutionError(DtappError, ValueError):
+    """A solution file that cannot be read, or is not of the ``dtapp-solution/1`` shape.
+
+    Only the file's form is judged here; whether its plan is valid is the validator's job.
+    """

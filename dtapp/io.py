@@ -1,0 +1,450 @@
+"""Reading and writing ``dtapp-scenario/1`` and ``dtapp-solution/1`` (FORMATS.md).
+
+Every rule of the scenario format is checked before anything is planned; the first broken
+one raises :class:`ScenarioError` naming its JSON path. A solution is checked for its *form*
+only (:class:`SolutionError`); whether its plan is valid is :func:`dtapp.validate`'s job, so
+that a wrong plan is reported as a violation, never as an unreadable file. Files are written
+atomically.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from datetime import datetime, timedelta
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dtapp import jsontext
+from dtapp.atomic import write_text_atomic
+from dtapp.checks import ROOT, Reader, describe, join
+from dtapp.errors import ScenarioError, SolutionError
+from dtapp.model import (
+    MISSIONS,
+    STATUSES,
+    Fleet,
+    GeoOrigin,
+    Grid,
+    NoFlyZone,
+    Scenario,
+    Solution,
+    UavPath,
+    VoxelSet,
+)
+
+SCENARIO_FORMAT = "dtapp-scenario/1"
+SOLUTION_FORMAT = "dtapp-solution/1"
+
+FORMAT_LIMIT_VOXELS = 2**31
+"""FORMATS.md: a grid of more than 2^31 voxels is an error."""
+
+MAX_VOXELS = 2**28
+"""dtapp's own limit (268,435,456 voxels, four times the largest MovingAI 3D map)."""
+
+_SCENARIO_KEYS = ("name", "grid", "time_origin", "safety_buffer", "obstacles", "no_fly_zones")
+_GRID_KEYS = ("voxel_size", "corner_cutting", "geo")
+_UAV_KEYS = ("wait", "mission", "deadline", "endurance")
+_SOLUTION_KEYS = ("scenario", "rejected", "reasons", "stats")
+
+
+def _read_text(path: str | os.PathLike[str], error: type[Exception]) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise error(f"{os.fspath(path)}: not UTF-8 text") from None
+    except OSError as err:
+        raise error(f"{os.fspath(path)}: cannot read: {err.strerror or err}") from None
+
+
+def _loads(text: str, error: type[Exception]) -> Any:
+    try:
+        return jsontext.loads(text)
+    except jsontext.JsonSyntaxError as err:
+        raise error(str(err)) from None
+
+
+# ----------------------------------------------------------------------------- scenario
+
+
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    """Read and check a scenario file; errors start with the file name, then the JSON path."""
+    text = _read_text(path, ScenarioError)
+    try:
+        return parse_scenario(_loads(text, ScenarioError))
+    except ScenarioError as err:
+        raise ScenarioError(f"{os.fspath(path)}: {err}") from None
+
+
+def parse_scenario(data: Any, *, max_voxels: int = MAX_VOXELS) -> Scenario:
+    """Check parsed JSON against ``dtapp-scenario/1`` and build the :class:`Scenario`."""
+    r = Reader(ScenarioError)
+    top = r.obj(data, ROOT, required=("format", "grid", "uavs"), optional=_SCENARIO_KEYS)
+    fmt = top["format"]
+    if fmt != SCENARIO_FORMAT:
+        raise r.fail("format", f"must be {SCENARIO_FORMAT!r}, got {describe(fmt)}")
+    name = r.string(top.get("name", ""), "name")
+    grid = _grid(r, top["grid"], max_voxels)
+    time_origin = _time_origin(r, top["time_origin"]) if "time_origin" in top else None
+    buffer = r.number(top.get("safety_buffer", 0.0), "safety_buffer", ge=0.0)
+    obstacles = (
+        _voxel_set(r, top["obstacles"], "obstacles", grid.shape, ())
+        if "obstacles" in top
+        else VoxelSet()
+    )
+    zones = _no_fly_zones(r, top.get("no_fly_zones", []), grid.shape)
+    fleet = _fleet(r, top["uavs"], grid)
+    scenario = Scenario(
+        grid=grid,
+        fleet=fleet,
+        name=name,
+        safety_buffer=buffer,
+        obstacles=obstacles,
+        no_fly_zones=zones,
+        time_origin=time_origin,
+        extensions=r.extensions(top),
+    )
+    _check_free_endpoints(r, scenario)
+    return scenario
+
+
+def _grid(r: Reader, value: Any, max_voxels: int) -> Grid:
+    g = r.obj(value, "grid", required=("shape",), optional=_GRID_KEYS)
+    dims = r.integers(g["shape"], "grid.shape", 3)
+    for k, d in enumerate(dims):
+        if d < 1:
+            raise r.fail(f"grid.shape[{k}]", f"must be >= 1, got {d}")
+    n = dims[0] * dims[1] * dims[2]
+    size = f"{dims[0]}x{dims[1]}x{dims[2]} = {n} voxels"
+    if n > FORMAT_LIMIT_VOXELS:
+        raise r.fail("grid.shape", f"{size} is more than the format's 2^31")
+    if n > max_voxels:
+        raise r.fail("grid.shape", f"{size} is beyond dtapp's limit of {max_voxels} voxels")
+    voxel_size = r.number(g.get("voxel_size", 1.0), "grid.voxel_size", gt=0.0)
+    corner_cutting = r.boolean(g.get("corner_cutting", True), "grid.corner_cutting")
+    geo = None
+    if "geo" in g:
+        o = r.obj(g["geo"], "grid.geo", required=("lat", "lng", "alt_m"))
+        geo = GeoOrigin(
+            lat=r.number(o["lat"], "grid.geo.lat", ge=-90.0, le=90.0),
+            lng=r.number(o["lng"], "grid.geo.lng", ge=-180.0, le=180.0),
+            alt_m=r.number(o["alt_m"], "grid.geo.alt_m"),
+        )
+    return Grid(
+        shape=(dims[0], dims[1], dims[2]),
+        voxel_size=voxel_size,
+        corner_cutting=corner_cutting,
+        geo=geo,
+        extensions=r.extensions(g),
+    )
+
+
+def _time_origin(r: Reader, value: Any) -> str:
+    text = r.string(value, "time_origin")
+    try:
+        stamp = datetime.fromisoformat(text)
+    except ValueError:
+        raise r.fail("time_origin", f"must be an RFC 3339 timestamp, got {text!r}") from None
+    if "T" not in text.upper() or stamp.utcoffset() != timedelta(0):
+        raise r.fail("time_origin", f"must be an RFC 3339 UTC timestamp, got {text!r}")
+    return text
+
+
+def _cell(r: Reader, value: Any, path: str, shape: tuple[int, int, int]) -> list[int]:
+    cell = r.integers(value, path, 3)
+    for k in range(3):
+        if not 0 <= cell[k] < shape[k]:
+            raise r.fail(path, f"{cell} is outside the grid {list(shape)}")
+    return cell
+
+
+def _voxel_set(
+    r: Reader, value: Any, path: str, shape: tuple[int, int, int], required: tuple[str, ...]
+) -> VoxelSet:
+    o = r.obj(value, path, optional=("voxels", "boxes", *required))
+    if "voxels" not in o and "boxes" not in o:
+        raise r.fail(path, "needs 'voxels' and/or 'boxes'")
+    vpath, bpath = join(path, "voxels"), join(path, "boxes")
+    voxels = [_cell(r, v, join(vpath, k), shape) for k, v in enumerate(r.lst(o.get("voxels", []), vpath))]
+    boxes = []
+    for k, b in enumerate(r.lst(o.get("boxes", []), bpath)):
+        here = join(bpath, k)
+        box = r.integers(b, here, 6)
+        for axis in range(3):
+            lo, hi = box[axis], box[axis + 3]
+            if lo < 0 or hi > shape[axis]:
+                raise r.fail(here, f"{box} is outside the grid {list(shape)}")
+            if hi <= lo:
+                raise r.fail(here, f"{box} is empty along axis {'xyz'[axis]}")
+        boxes.append(box)
+    return VoxelSet(
+        voxels=np.asarray(voxels, dtype=np.int64).reshape(-1, 3),
+        boxes=np.asarray(boxes, dtype=np.int64).reshape(-1, 6),
+        extensions={k: v for k, v in o.items() if k.startswith("x-")},
+    )
+
+
+def _no_fly_zones(r: Reader, value: Any, shape: tuple[int, int, int]) -> tuple[NoFlyZone, ...]:
+    zones: list[NoFlyZone] = []
+    seen: dict[str, int] = {}
+    for k, item in enumerate(r.lst(value, "no_fly_zones")):
+        path = join("no_fly_zones", k)
+        o = r.obj(item, path, required=("id", "t_start", "t_end"), optional=("voxels", "boxes"))
+        zone_id = r.string(o["id"], join(path, "id"), nonempty=True)
+        if zone_id in seen:
+            raise r.fail(join(path, "id"), f"duplicate id {zone_id!r} (also no_fly_zones[{seen[zone_id]}])")
+        seen[zone_id] = k
+        t_start = r.number(o["t_start"], join(path, "t_start"), ge=0.0)
+        t_end = r.number(o["t_end"], join(path, "t_end"), ge=t_start)
+        region = _voxel_set(r, o, path, shape, ("id", "t_start", "t_end"))
+        zones.append(NoFlyZone(zone_id, region, t_start, t_end, extensions=region.extensions))
+    return tuple(zones)
+
+
+def _fleet(r: Reader, value: Any, grid: Grid) -> Fleet:
+    items = r.lst(value, "uavs")
+    n = len(items)
+    ids: list[str] = []
+    seen: dict[str, int] = {}
+    hub = np.zeros((n, 3), np.int64)
+    delivery = np.zeros((n, 3), np.int64)
+    cols = {key: np.zeros(n, np.float64) for key in ("t_init", "speed", "radius", "wait")}
+    deadline = np.full(n, np.nan)
+    endurance = np.full(n, np.nan)
+    outbound = np.zeros(n, np.bool_)
+    extensions = []
+    for k, item in enumerate(items):
+        path = join("uavs", k)
+        o = r.obj(
+            item,
+            path,
+            required=("id", "hub", "delivery", "t_init", "speed", "radius"),
+            optional=_UAV_KEYS,
+        )
+        uav = r.string(o["id"], join(path, "id"), nonempty=True)
+        if uav in seen:
+            raise r.fail(join(path, "id"), f"duplicate id {uav!r} (also uavs[{seen[uav]}])")
+        seen[uav] = k
+        ids.append(uav)
+        hub[k] = _cell(r, o["hub"], join(path, "hub"), grid.shape)
+        delivery[k] = _cell(r, o["delivery"], join(path, "delivery"), grid.shape)
+        if np.array_equal(hub[k], delivery[k]):
+            raise r.fail(join(path, "delivery"), "must differ from the hub")
+        cols["t_init"][k] = r.number(o["t_init"], join(path, "t_init"), gt=0.0)
+        cols["speed"][k] = r.number(o["speed"], join(path, "speed"), gt=0.0)
+        cols["radius"][k] = r.number(o["radius"], join(path, "radius"), gt=0.0)
+        cols["wait"][k] = r.number(o.get("wait", 0.0), join(path, "wait"), ge=0.0)
+        if "deadline" in o:
+            limit = cols["t_init"][k]
+            here = join(path, "deadline")
+            deadline[k] = r.number(o["deadline"], here)
+            if not deadline[k] > limit:
+                raise r.fail(here, f"must be > t_init ({limit!r}), got {deadline[k]!r}")
+        if "endurance" in o:
+            endurance[k] = r.number(o["endurance"], join(path, "endurance"), gt=0.0)
+        mission = o.get("mission", "roundtrip")
+        if mission not in MISSIONS:
+            raise r.fail(join(path, "mission"), f"must be one of {list(MISSIONS)}, got {describe(mission)}")
+        outbound[k] = mission == "outbound"
+        extensions.append(r.extensions(o))
+    return Fleet(
+        ids=tuple(ids),
+        hub=hub,
+        delivery=delivery,
+        t_init=cols["t_init"],
+        speed=cols["speed"],
+        radius=cols["radius"],
+        wait=cols["wait"],
+        deadline=deadline,
+        endurance=endurance,
+        outbound=outbound,
+        extensions=tuple(extensions),
+    )
+
+
+def _check_free_endpoints(r: Reader, scenario: Scenario) -> None:
+    fleet = scenario.fleet
+    if len(fleet) == 0 or scenario.obstacles.is_empty():
+        return
+    mask = scenario.obstacle_mask
+    for key, cells in (("hub", fleet.hub), ("delivery", fleet.delivery)):
+        blocked = mask[cells[:, 0], cells[:, 1], cells[:, 2]]
+        if blocked.any():
+            k = int(np.flatnonzero(blocked)[0])
+            raise r.fail(f"uavs[{k}].{key}", f"{cells[k].tolist()} is inside an obstacle")
+
+
+def scenario_to_json(scenario: Scenario) -> dict[str, Any]:
+    """The scenario as ``dtapp-scenario/1`` JSON data (defaults written out, keys in order)."""
+    grid: dict[str, Any] = {
+        "shape": list(scenario.grid.shape),
+        "voxel_size": scenario.grid.voxel_size,
+        "corner_cutting": scenario.grid.corner_cutting,
+    }
+    if scenario.grid.geo is not None:
+        geo = scenario.grid.geo
+        grid["geo"] = {"lat": geo.lat, "lng": geo.lng, "alt_m": geo.alt_m}
+    grid.update(scenario.grid.extensions)
+    out: dict[str, Any] = {"format": SCENARIO_FORMAT, "name": scenario.name, "grid": grid}
+    if scenario.time_origin is not None:
+        out["time_origin"] = scenario.time_origin
+    out["safety_buffer"] = scenario.safety_buffer
+    if not scenario.obstacles.is_empty():
+        out["obstacles"] = _voxel_set_json(scenario.obstacles)
+    out["no_fly_zones"] = [
+        {"id": z.id, **_voxel_set_json(z.region), "t_start": z.t_start, "t_end": z.t_end}
+        for z in scenario.no_fly_zones
+    ]
+    fleet = scenario.fleet
+    uavs = []
+    for i, uav in enumerate(fleet.ids):
+        item: dict[str, Any] = {
+            "id": uav,
+            "hub": fleet.hub[i].tolist(),
+            "delivery": fleet.delivery[i].tolist(),
+            "t_init": float(fleet.t_init[i]),
+            "speed": float(fleet.speed[i]),
+            "radius": float(fleet.radius[i]),
+            "wait": float(fleet.wait[i]),
+            "mission": fleet.mission(i),
+        }
+        if not np.isnan(fleet.deadline[i]):
+            item["deadline"] = float(fleet.deadline[i])
+        if not np.isnan(fleet.endurance[i]):
+            item["endurance"] = float(fleet.endurance[i])
+        if fleet.extensions:
+            item.update(fleet.extensions[i])
+        uavs.append(item)
+    out["uavs"] = uavs
+    out.update(scenario.extensions)
+    return out
+
+
+def _voxel_set_json(region: VoxelSet) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if len(region.voxels) or not len(region.boxes):
+        out["voxels"] = region.voxels.tolist()
+    if len(region.boxes):
+        out["boxes"] = region.boxes.tolist()
+    out.update(region.extensions)
+    return out
+
+
+def save_scenario(scenario: Scenario, path: str | os.PathLike[str]) -> None:
+    """Write the scenario atomically."""
+    write_text_atomic(path, jsontext.dumps(scenario_to_json(scenario)))
+
+
+# ----------------------------------------------------------------------------- solution
+
+
+def load_solution(path: str | os.PathLike[str]) -> Solution:
+    """Read a solution file and check its form (not its plan)."""
+    text = _read_text(path, SolutionError)
+    try:
+        return parse_solution(_loads(text, SolutionError))
+    except SolutionError as err:
+        raise SolutionError(f"{os.fspath(path)}: {err}") from None
+
+
+def parse_solution(data: Any) -> Solution:
+    """Check parsed JSON against the form of ``dtapp-solution/1`` and build the Solution.
+
+    Rows must be ``[x, y, z, t]`` with integer voxel indices and a finite time; what the rows
+    mean (adjacency, durations, grid bounds, ids) is left to the validator.
+    """
+    r = Reader(SolutionError)
+    top = r.obj(data, ROOT, required=("format", "status", "paths"), optional=_SOLUTION_KEYS)
+    if top["format"] != SOLUTION_FORMAT:
+        raise r.fail("format", f"must be {SOLUTION_FORMAT!r}, got {describe(top['format'])}")
+    status = top["status"]
+    if status not in STATUSES:
+        raise r.fail("status", f"must be one of {list(STATUSES)}, got {describe(status)}")
+    scenario = r.string(top.get("scenario", ""), "scenario")
+    paths = tuple(_path(r, item, join("paths", k)) for k, item in enumerate(r.lst(top["paths"], "paths")))
+    rejected = tuple(
+        r.string(v, join("rejected", k)) for k, v in enumerate(r.lst(top.get("rejected", []), "rejected"))
+    )
+    reasons_obj = top.get("reasons", {})
+    if not isinstance(reasons_obj, dict):
+        raise r.fail("reasons", f"must be an object, got {describe(reasons_obj)}")
+    reasons = {k: r.string(v, join("reasons", k)) for k, v in reasons_obj.items()}
+    stats = top.get("stats", {})
+    if not isinstance(stats, dict):
+        raise r.fail("stats", f"must be an object, got {describe(stats)}")
+    if "conflicts" in stats:
+        r.integer(stats["conflicts"], "stats.conflicts", ge=0)
+    if "flowtime" in stats:
+        r.number(stats["flowtime"], "stats.flowtime")
+    return Solution(
+        scenario=scenario,
+        status=status,
+        paths=paths,
+        rejected=rejected,
+        reasons=reasons,
+        stats=dict(stats),
+        extensions=r.extensions(top),
+    )
+
+
+def _path(r: Reader, value: Any, path: str) -> UavPath:
+    o = r.obj(value, path, required=("uav", "waypoints"))
+    uav = r.string(o["uav"], join(path, "uav"))
+    rows = r.lst(o["waypoints"], join(path, "waypoints"))
+    cells = np.zeros((len(rows), 3), np.int64)
+    times = np.zeros(len(rows), np.float64)
+    for k, row in enumerate(rows):
+        here = join(join(path, "waypoints"), k)
+        if not (isinstance(row, list) and len(row) == 4):
+            r.lst(row, here, 4)
+        x, y, z, t = row
+        for axis, v in enumerate((x, y, z)):
+            if isinstance(v, bool) or not isinstance(v, int):
+                r.integer(v, join(here, axis))
+            cells[k, axis] = v
+        times[k] = r.number(t, join(here, 3))
+    return UavPath(uav=uav, cells=cells, times=times, extensions=r.extensions(o))
+
+
+def solution_to_json(solution: Solution) -> dict[str, Any]:
+    """The solution as ``dtapp-solution/1`` JSON data."""
+    out: dict[str, Any] = {
+        "format": SOLUTION_FORMAT,
+        "scenario": solution.scenario,
+        "status": solution.status,
+        "paths": [
+            {
+                "uav": p.uav,
+                "waypoints": [
+                    [*cell, t] for cell, t in zip(p.cells.tolist(), p.times.tolist(), strict=True)
+                ],
+                **p.extensions,
+            }
+            for p in solution.paths
+        ],
+    }
+    if solution.rejected or solution.status == "partial":
+        out["rejected"] = list(solution.rejected)
+        out["reasons"] = dict(solution.reasons)
+    if solution.stats:
+        out["stats"] = _plain(solution.stats)
+    out.update(solution.extensions)
+    return out
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return value
+
+
+def save_solution(solution: Solution, path: str | os.PathLike[str]) -> None:
+    """Write the solution atomically."""
+    write_text_atomic(path, jsontext.dumps(solution_to_json(solution)))

@@ -1,0 +1,61 @@
+"""dtapp-solution/1: form errors are SolutionErrors with a JSON path; content is the validator's."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from dtapp import SolutionError, load_solution, parse_solution, save_solution
+from tests import builders as b
+
+ROWS = b.roundtrip_rows((1, 1, 0), (5, 1, 0), 1.0, 2.0)
+
+
+def test_round_trip_keeps_full_precision(tmp_path: Path) -> None:
+    rows = [[1, 1, 0, 0.1 + 0.2], [2, 2, 1, 1.0 / 3.0 + 1e-13]]
+    sol = parse_solution(b.solution([b.path("u0", rows)], stats={"conflicts": 0, "runtime_s": 0.5}))
+    out = tmp_path / "plan.json"
+    save_solution(sol, out)
+    again = load_solution(out)
+    assert again.paths[0].times.tolist() == [0.1 + 0.2, 1.0 / 3.0 + 1e-13]
+    assert again.paths[0].cells.dtype == np.int64
+    assert again.stats == {"conflicts": 0, "runtime_s": 0.5}
+    assert '[1, 1, 0, 0.30000000000000004]' in out.read_text()
+
+
+@pytest.mark.parametrize(
+    ("edit", "prefix"),
+    [
+        (lambda d: d.update(format="dtapp-solution/0"), "format: must be 'dtapp-solution/1'"),
+        (lambda d: d.update(status="done"), "status: must be one of"),
+        (lambda d: d.pop("paths"), "paths: required key is missing"),
+        (lambda d: d.update(paths={}), "paths: must be a list"),
+        (lambda d: d["paths"][0].pop("uav"), "paths[0].uav: required key is missing"),
+        (lambda d: d["paths"][0].update(colour=1), "paths[0].colour: unknown key"),
+        (lambda d: d["paths"][0]["waypoints"][2].pop(), "paths[0].waypoints[2]: must be a list of 4"),
+        (lambda d: d["paths"][0]["waypoints"][2].__setitem__(0, 1.5), "paths[0].waypoints[2][0]: must be an integer"),
+        (lambda d: d["paths"][0]["waypoints"][2].__setitem__(3, "late"), "paths[0].waypoints[2][3]: must be a number"),
+        (lambda d: d.update(stats={"conflicts": -1}), "stats.conflicts: must be >= 0"),
+        (lambda d: d.update(stats={"conflicts": 1.5}), "stats.conflicts: must be an integer"),
+        (lambda d: d.update(stats=[]), "stats: must be an object"),
+        (lambda d: d.update(rejected="u1"), "rejected: must be a list"),
+        (lambda d: d.update(reasons={"u1": 3}), "reasons.u1: must be a string"),
+        (lambda d: d.update(extra=True), "extra: unknown key"),
+    ],
+)
+def test_form_errors_name_the_json_path(edit: Any, prefix: str) -> None:
+    data = b.solution([b.path("u0", b.clone(ROWS))])
+    edit(data)
+    with pytest.raises(SolutionError) as err:
+        parse_solution(data)
+    assert str(err.value).startswith(prefix), str(err.value)
+
+
+def test_content_problems_are_not_form_errors() -> None:
+    # unknown UAVs, out-of-grid cells and jumps parse; the validator judges them
+    rows = [[100, -3, 0, 5.0], [0, 0, 0, 1.0]]
+    sol = parse_solution(b.solution([b.path("ghost", rows), b.path("ghost", [])]))
+    assert [p.uav for p in sol.paths] == ["ghost", "ghost"]
