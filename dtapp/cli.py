@@ -54,7 +54,7 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from dtapp.plugins import default_parts
+    from dtapp.plugin_manager import default_parts
 
     parts = default_parts()
     parser = _Parser(
@@ -131,7 +131,7 @@ def _add_config_flags(parser: argparse.ArgumentParser, config_type: type[Any]) -
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from dtapp.io import load_scenario, load_solution
-    from dtapp.plugins import default_parts
+    from dtapp.plugin_manager import default_parts
     from dtapp.validate import validate
 
     scenario = load_scenario(args.scenario)
@@ -160,7 +160,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 def _cmd_generate(args: argparse.Namespace) -> int:
     from dtapp.atomic import write_text_atomic
     from dtapp.io import scenario_to_json
-    from dtapp.plugins import default_parts
+    from dtapp.plugin_manager import default_parts
 
     generator = default_parts()["generator"].create(args.generator)
     fields = {f.name: getattr(args, f.name) for f in dataclasses.fields(generator.config_type)}
@@ -180,7 +180,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 def example_scenario(name: str) -> Any:
     """The built-in example scenario ``name`` (see :data:`EXAMPLES`)."""
-    from dtapp.plugins import default_parts
+    from dtapp.plugin_manager import default_parts
 
     generator_name, fields = EXAMPLES[name]
     generator = default_parts()["generator"].create(generator_name)
@@ -189,7 +189,7 @@ def example_scenario(name: str) -> Any:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     from dtapp.io import load_scenario
-    from dtapp.plugins import default_parts
+    from dtapp.plugin_manager import default_parts
 
     scenario = example_scenario(args.example) if args.example else load_scenario(args.scenario)
     solvers = default_parts()["solver"]
@@ -206,7 +206,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _cmd_plugins(args: argparse.Namespace) -> int:
-    from dtapp.plugins import KINDS, default_parts
+    from dtapp.plugin_manager import KINDS, default_parts
 
     parts = default_parts()
     for kind in KINDS:
