@@ -6,7 +6,9 @@ with a message ``<path>: <what is wrong>``, e.g. ``uavs[12].speed: must be > 0, 
 
 from __future__ import annotations
 
+import json
 import math
+import re
 from collections.abc import Iterable
 from typing import Any
 
@@ -15,10 +17,16 @@ from dtapp.jsontext import JsonObject, NonFinite
 ROOT = "$"
 
 
+_PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*")
+
+
 def join(path: str, key: str | int) -> str:
-    """JSON path of ``key`` under ``path`` (``uavs[3].hub``)."""
+    """JSON path of ``key`` under ``path`` (``uavs[3].hub``; odd keys quoted: ``a["x y"]``)."""
+    base = "" if path == ROOT else path
     if isinstance(key, int):
-        return f"{'' if path == ROOT else path}[{key}]"
+        return f"{base}[{key}]"
+    if not _PLAIN_KEY.fullmatch(key):
+        return f"{base}[{json.dumps(key)}]"
     return key if path == ROOT else f"{path}.{key}"
 
 

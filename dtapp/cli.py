@@ -121,11 +121,19 @@ def _add_config_flags(parser: argparse.ArgumentParser, config_type: type[Any]) -
             parser.add_argument(flag, dest=f.name, choices=choices, default=default, help=help_text)
         elif kind is bool:
             parser.add_argument(
-                flag, dest=f.name, action=argparse.BooleanOptionalAction, default=default, help=help_text
+                flag,
+                dest=f.name,
+                action=argparse.BooleanOptionalAction,
+                default=default,
+                help=help_text,
             )
         else:
             parser.add_argument(
-                flag, dest=f.name, type=kind, default=default, help=f"{help_text} (default {default})"
+                flag,
+                dest=f.name,
+                type=kind,
+                default=default,
+                help=f"{help_text} (default {default})",
             )
 
 
@@ -150,7 +158,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         print(
             f"{verdict}: {report.n_paths}/{report.n_uavs} UAVs planned, "
             f"{len(report.conflicting_pairs)} conflicting pairs, flowtime {report.flowtime:.3f} s "
-            f"({ratio:.4f} x lower bound {report.lower_bound:.3f} s), makespan {report.makespan:.3f} s, "
+            f"({ratio:.4f} x lower bound {report.lower_bound:.3f} s), "
+            f"makespan {report.makespan:.3f} s, "
             f"take-off delay median {report.takeoff_delay['median']:.3f} s "
             f"max {report.takeoff_delay['max']:.3f} s"
         )

@@ -60,7 +60,8 @@ def loads(text: str) -> Any:
             parse_float=_number,
         )
     except json.JSONDecodeError as err:
-        raise JsonSyntaxError(f"line {err.lineno} column {err.colno}: not valid JSON: {err.msg}")
+        where = f"line {err.lineno} column {err.colno}"
+        raise JsonSyntaxError(f"{where}: not valid JSON: {err.msg}") from None
     except RecursionError:
         raise JsonSyntaxError("line 1 column 1: not valid JSON: nested too deeply") from None
 

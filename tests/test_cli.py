@@ -55,10 +55,12 @@ def test_validate_json_stdout_is_pure_json(files: tuple[Path, Path]) -> None:
 
 def test_validate_invalid_plan_lists_each_violation(tmp_path: Path) -> None:
     s = b.scenario([b.uav(), b.uav("u1", hub=(5, 1, 0), delivery=(1, 1, 0))])
-    sol = b.solution([
-        b.path("u0", b.roundtrip_rows((1, 1, 0), (5, 1, 0), 1.0, 2.0)),
-        b.path("u1", b.roundtrip_rows((5, 1, 0), (1, 1, 0), 1.0, 2.0)),
-    ])
+    sol = b.solution(
+        [
+            b.path("u0", b.roundtrip_rows((1, 1, 0), (5, 1, 0), 1.0, 2.0)),
+            b.path("u1", b.roundtrip_rows((5, 1, 0), (1, 1, 0), 1.0, 2.0)),
+        ]
+    )
     r = dtapp("validate", str(write(tmp_path / "s.json", s)), str(write(tmp_path / "p.json", sol)))
     assert r.returncode == 1
     first = r.stdout.splitlines()[0]
@@ -72,12 +74,24 @@ def test_validate_invalid_plan_lists_each_violation(tmp_path: Path) -> None:
         ('{"format": ', None, "line 1 column 12: not valid JSON"),
         (None, "[1, 2", "line 1 column 6: not valid JSON"),
         (json.dumps(b.scenario([b.uav(speed=-1)])), None, "uavs[0].speed: must be > 0, got -1"),
-        (None, json.dumps({"format": "other", "status": "solved", "paths": []}), "format: must be 'dtapp-solution/1'"),
-        (None, json.dumps({"format": "dtapp-solution/1", "status": "solved", "paths": [[]]}), "paths[0]: must be an object"),
+        (
+            None,
+            json.dumps({"format": "other", "status": "solved", "paths": []}),
+            "format: must be 'dtapp-solution/1'",
+        ),
+        (
+            None,
+            json.dumps({"format": "dtapp-solution/1", "status": "solved", "paths": [[]]}),
+            "paths[0]: must be an object",
+        ),
     ],
 )
 def test_unreadable_input_exits_2_with_one_line(
-    tmp_path: Path, files: tuple[Path, Path], scenario_text: str | None, solution_text: str | None, message: str
+    tmp_path: Path,
+    files: tuple[Path, Path],
+    scenario_text: str | None,
+    solution_text: str | None,
+    message: str,
 ) -> None:
     s, sol = files
     if scenario_text is not None:
@@ -104,7 +118,9 @@ def test_bad_flag_is_one_line(files: tuple[Path, Path]) -> None:
     assert "--time-limit" in r.stderr
 
 
-def test_plan_checks_input_and_writes_nothing_until_a_solver_exists(tmp_path: Path, files: tuple[Path, Path]) -> None:
+def test_plan_checks_input_and_writes_nothing_until_a_solver_exists(
+    tmp_path: Path, files: tuple[Path, Path]
+) -> None:
     out = tmp_path / "plan.json"
     r = dtapp("plan", str(files[0]), "-o", str(out), "--seed", "3")
     assert r.returncode == 3, r.stderr
@@ -139,7 +155,14 @@ def test_generate_bad_value_names_the_flag(tmp_path: Path) -> None:
 def test_plugins_lists_every_kind() -> None:
     r = dtapp("plugins")
     assert r.returncode == 0, r.stderr
-    for kind in ("solver:", "planner:", "pruning:", "neighbourhood:", "conflict-checker:", "generator:"):
+    for kind in (
+        "solver:",
+        "planner:",
+        "pruning:",
+        "neighbourhood:",
+        "conflict-checker:",
+        "generator:",
+    ):
         assert kind in r.stdout
     assert "taichi" in r.stdout and "numpy-reference" in r.stdout
     assert "mcs" in r.stdout and "city" in r.stdout

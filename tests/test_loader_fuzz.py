@@ -12,16 +12,48 @@ from dtapp import ScenarioError, SolutionError, parse_scenario, parse_solution
 from dtapp.jsontext import JsonSyntaxError, loads
 from tests import builders as b
 
-scalars = st.none() | st.booleans() | st.integers(-(10**6), 10**6) | st.floats(allow_nan=True) | st.text(max_size=8)
+scalars = (
+    st.none()
+    | st.booleans()
+    | st.integers(-(10**6), 10**6)
+    | st.floats(allow_nan=True)
+    | st.text(max_size=8)
+)
 json_values = st.recursive(
     scalars,
-    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=6), children, max_size=4),
+    lambda children: (
+        st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=6), children, max_size=4)
+    ),
     max_leaves=20,
 )
 
-KEYS = ["format", "grid", "shape", "uavs", "id", "hub", "delivery", "t_init", "speed", "radius", "wait",
-        "deadline", "endurance", "mission", "no_fly_zones", "t_start", "t_end", "voxels", "boxes",
-        "obstacles", "safety_buffer", "voxel_size", "corner_cutting", "geo", "x-note"]
+KEYS = [
+    "format",
+    "grid",
+    "shape",
+    "uavs",
+    "id",
+    "hub",
+    "delivery",
+    "t_init",
+    "speed",
+    "radius",
+    "wait",
+    "deadline",
+    "endurance",
+    "mission",
+    "no_fly_zones",
+    "t_start",
+    "t_end",
+    "voxels",
+    "boxes",
+    "obstacles",
+    "safety_buffer",
+    "voxel_size",
+    "corner_cutting",
+    "geo",
+    "x-note",
+]
 
 
 def _mutations(base: dict[str, Any]) -> st.SearchStrategy[Any]:
@@ -106,7 +138,9 @@ def test_any_text_parses_or_fails_with_a_position(text: str) -> None:
         _one_line(err)
 
 
-SOLUTION = b.solution([b.path("u0", b.roundtrip_rows((1, 1, 0), (5, 1, 0), 1.0, 2.0))], stats={"conflicts": 0})
+SOLUTION = b.solution(
+    [b.path("u0", b.roundtrip_rows((1, 1, 0), (5, 1, 0), 1.0, 2.0))], stats={"conflicts": 0}
+)
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])

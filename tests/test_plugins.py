@@ -1,4 +1,4 @@
-"""The plugin system: every hook documented, built-ins registered, outside plugins via entry points."""
+"""The plugin system: hooks documented, built-ins registered, outside plugins by entry point."""
 
 from __future__ import annotations
 
@@ -17,7 +17,11 @@ from dtapp.registry import Registry, UnknownPartError
 
 
 def test_every_hook_is_documented_and_has_a_kind() -> None:
-    hooks = {name for name, _ in inspect.getmembers(hookspecs, inspect.isfunction) if name.startswith("dtapp_")}
+    hooks = {
+        name
+        for name, _ in inspect.getmembers(hookspecs, inspect.isfunction)
+        if name.startswith("dtapp_")
+    }
     assert hooks == set(KINDS.values())
     for name in hooks:
         doc = inspect.getdoc(getattr(hookspecs, name)) or ""
@@ -67,7 +71,7 @@ def test_outside_plugin_through_an_entry_point(monkeypatch: pytest.MonkeyPatch) 
 
     @hookimpl
     def dtapp_register_conflict_checkers(registry: Registry) -> None:
-        registry.add("never", lambda: (lambda *a: None), "reports nothing (for tests)")
+        registry.add("never", lambda: lambda *a: None, "reports nothing (for tests)")
 
     module.dtapp_register_conflict_checkers = dtapp_register_conflict_checkers  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, module.__name__, module)
@@ -88,6 +92,9 @@ def test_outside_plugin_through_an_entry_point(monkeypatch: pytest.MonkeyPatch) 
 def test_importing_dtapp_does_not_start_taichi() -> None:
     import subprocess
 
-    code = "import dtapp, dtapp.kernels.runtime as r; import sys; print(r.is_initialised(), 'taichi' in sys.modules)"
+    code = (
+        "import sys, dtapp, dtapp.kernels.runtime as r;"
+        "print(r.is_initialised(), 'taichi' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]

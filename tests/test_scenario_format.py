@@ -17,7 +17,9 @@ from tests import builders as b
 def mutate(edit: Any) -> dict[str, Any]:
     data = b.scenario([b.uav(), b.uav("u1", hub=(2, 2, 0), delivery=(7, 7, 3))])
     data["obstacles"] = {"voxels": [[4, 4, 0]], "boxes": [[8, 8, 0, 10, 10, 2]]}
-    data["no_fly_zones"] = [{"id": "z0", "boxes": [[3, 3, 1, 6, 6, 4]], "t_start": 5.0, "t_end": 9.0}]
+    data["no_fly_zones"] = [
+        {"id": "z0", "boxes": [[3, 3, 1, 6, 6, 4]], "t_start": 5.0, "t_end": 9.0}
+    ]
     edit(data)
     return data
 
@@ -27,13 +29,24 @@ def test_minimal_scenario_defaults() -> None:
         {
             "format": "dtapp-scenario/1",
             "grid": {"shape": [3, 3, 3]},
-            "uavs": [{"id": "a", "hub": [0, 0, 0], "delivery": [2, 2, 2], "t_init": 1, "speed": 2, "radius": 1}],
+            "uavs": [
+                {
+                    "id": "a",
+                    "hub": [0, 0, 0],
+                    "delivery": [2, 2, 2],
+                    "t_init": 1,
+                    "speed": 2,
+                    "radius": 1,
+                }
+            ],
         }
     )
     assert s.name == ""
     assert s.grid.voxel_size == 1.0 and s.grid.corner_cutting is True and s.grid.geo is None
     assert s.safety_buffer == 0.0 and s.no_fly_zones == () and s.obstacles.is_empty()
-    assert s.fleet.wait[0] == 0.0 and np.isnan(s.fleet.deadline[0]) and np.isnan(s.fleet.endurance[0])
+    assert (
+        s.fleet.wait[0] == 0.0 and np.isnan(s.fleet.deadline[0]) and np.isnan(s.fleet.endurance[0])
+    )
     assert s.fleet.mission(0) == "roundtrip"
     assert not s.obstacle_mask.any()
 
@@ -65,22 +78,55 @@ def test_model_columns() -> None:
         (lambda d: d["grid"].update(shape=[10, 0, 4]), "grid.shape[1]: must be >= 1"),
         (lambda d: d["grid"].update(shape=[10, 10.0, 4]), "grid.shape[1]: must be an integer"),
         (lambda d: d["grid"].update(voxel_size=0), "grid.voxel_size: must be > 0"),
-        (lambda d: d["grid"].update(corner_cutting=1), "grid.corner_cutting: must be true or false"),
-        (lambda d: d["grid"].update(geo={"lat": 95, "lng": 0, "alt_m": 0}), "grid.geo.lat: must be <= 90"),
+        (
+            lambda d: d["grid"].update(corner_cutting=1),
+            "grid.corner_cutting: must be true or false",
+        ),
+        (
+            lambda d: d["grid"].update(geo={"lat": 95, "lng": 0, "alt_m": 0}),
+            "grid.geo.lat: must be <= 90",
+        ),
         (lambda d: d["grid"].update(geo={"lat": 5, "lng": 0}), "grid.geo.alt_m: required key"),
         (lambda d: d.update(time_origin="2026-01-01 10:00"), "time_origin: must be an RFC 3339"),
-        (lambda d: d.update(time_origin="2026-01-01T10:00:00+02:00"), "time_origin: must be an RFC 3339 UTC"),
+        (
+            lambda d: d.update(time_origin="2026-01-01T10:00:00+02:00"),
+            "time_origin: must be an RFC 3339 UTC",
+        ),
         (lambda d: d.update(safety_buffer=-0.1), "safety_buffer: must be >= 0"),
         (lambda d: d.update(name=3), "name: must be a string"),
-        (lambda d: d["obstacles"].update(voxels=[[10, 0, 0]]), "obstacles.voxels[0]: [10, 0, 0] is outside"),
-        (lambda d: d["obstacles"].update(voxels=[[1, 0]]), "obstacles.voxels[0]: must be a list of 3"),
-        (lambda d: d["obstacles"].update(boxes=[[0, 0, 0, 11, 1, 1]]), "obstacles.boxes[0]: [0, 0, 0, 11, 1, 1] is outside"),
-        (lambda d: d["obstacles"].update(boxes=[[2, 0, 0, 2, 1, 1]]), "obstacles.boxes[0]: [2, 0, 0, 2, 1, 1] is empty"),
+        (
+            lambda d: d["obstacles"].update(voxels=[[10, 0, 0]]),
+            "obstacles.voxels[0]: [10, 0, 0] is outside",
+        ),
+        (
+            lambda d: d["obstacles"].update(voxels=[[1, 0]]),
+            "obstacles.voxels[0]: must be a list of 3",
+        ),
+        (
+            lambda d: d["obstacles"].update(boxes=[[0, 0, 0, 11, 1, 1]]),
+            "obstacles.boxes[0]: [0, 0, 0, 11, 1, 1] is outside",
+        ),
+        (
+            lambda d: d["obstacles"].update(boxes=[[2, 0, 0, 2, 1, 1]]),
+            "obstacles.boxes[0]: [2, 0, 0, 2, 1, 1] is empty",
+        ),
         (lambda d: d.update(obstacles={}), "obstacles: needs 'voxels' and/or 'boxes'"),
-        (lambda d: d["no_fly_zones"][0].update(t_start=10.0), "no_fly_zones[0].t_end: must be >= 10"),
-        (lambda d: d["no_fly_zones"][0].update(t_start=-1.0), "no_fly_zones[0].t_start: must be >= 0"),
-        (lambda d: d["no_fly_zones"].append(dict(d["no_fly_zones"][0])), "no_fly_zones[1].id: duplicate id 'z0'"),
-        (lambda d: d["no_fly_zones"][0].pop("boxes"), "no_fly_zones[0]: needs 'voxels' and/or 'boxes'"),
+        (
+            lambda d: d["no_fly_zones"][0].update(t_start=10.0),
+            "no_fly_zones[0].t_end: must be >= 10",
+        ),
+        (
+            lambda d: d["no_fly_zones"][0].update(t_start=-1.0),
+            "no_fly_zones[0].t_start: must be >= 0",
+        ),
+        (
+            lambda d: d["no_fly_zones"].append(dict(d["no_fly_zones"][0])),
+            "no_fly_zones[1].id: duplicate id 'z0'",
+        ),
+        (
+            lambda d: d["no_fly_zones"][0].pop("boxes"),
+            "no_fly_zones[0]: needs 'voxels' and/or 'boxes'",
+        ),
         (lambda d: d["uavs"][1].update(id="u0"), "uavs[1].id: duplicate id 'u0'"),
         (lambda d: d["uavs"][1].update(id=""), "uavs[1].id: must be a non-empty string"),
         (lambda d: d["uavs"][1].update(speed=-1), "uavs[1].speed: must be > 0, got -1"),
@@ -92,9 +138,18 @@ def test_model_columns() -> None:
         (lambda d: d["uavs"][1].update(endurance=0), "uavs[1].endurance: must be > 0"),
         (lambda d: d["uavs"][1].update(mission="oneway"), "uavs[1].mission: must be one of"),
         (lambda d: d["uavs"][1].update(hub=[2, 2, 4]), "uavs[1].hub: [2, 2, 4] is outside"),
-        (lambda d: d["uavs"][1].update(delivery=[2, 2, 0]), "uavs[1].delivery: must differ from the hub"),
-        (lambda d: d["uavs"][1].update(delivery=[4, 4, 0]), "uavs[1].delivery: [4, 4, 0] is inside an obstacle"),
-        (lambda d: d["uavs"][0].update(hub=[9, 9, 1]), "uavs[0].hub: [9, 9, 1] is inside an obstacle"),
+        (
+            lambda d: d["uavs"][1].update(delivery=[2, 2, 0]),
+            "uavs[1].delivery: must differ from the hub",
+        ),
+        (
+            lambda d: d["uavs"][1].update(delivery=[4, 4, 0]),
+            "uavs[1].delivery: [4, 4, 0] is inside an obstacle",
+        ),
+        (
+            lambda d: d["uavs"][0].update(hub=[9, 9, 1]),
+            "uavs[0].hub: [9, 9, 1] is inside an obstacle",
+        ),
         (lambda d: d.update(uavs={}), "uavs: must be a list"),
         (lambda d: d["uavs"].append(3), "uavs[2]: must be an object"),
     ],
@@ -110,10 +165,15 @@ def test_root_must_be_an_object() -> None:
         parse_scenario([1, 2])
 
 
-@pytest.mark.parametrize(("literal", "shown"), [("NaN", "NaN"), ("Infinity", "Infinity"), ("-Infinity", "-Infinity"), ("1e999", "1e999")])
+@pytest.mark.parametrize(
+    ("literal", "shown"),
+    [("NaN", "NaN"), ("Infinity", "Infinity"), ("-Infinity", "-Infinity"), ("1e999", "1e999")],
+)
 def test_non_finite_numbers_are_named(literal: str, shown: str) -> None:
     text = json.dumps(b.scenario()).replace('"speed": 1.0', f'"speed": {literal}')
-    with pytest.raises(ScenarioError, match=rf"^uavs\[0\]\.speed: must be a finite number, got {shown}"):
+    with pytest.raises(
+        ScenarioError, match=rf"^uavs\[0\]\.speed: must be a finite number, got {shown}"
+    ):
         parse_scenario(loads(text))
 
 
@@ -140,7 +200,10 @@ def test_extension_keys_are_kept_on_a_round_trip(tmp_path: Path) -> None:
 
 def test_grid_limits_refuse_before_allocating() -> None:
     data = b.scenario(shape=(2048, 2048, 1024))
-    with pytest.raises(ScenarioError, match=r"^grid\.shape: 2048x2048x1024 = 4294967296 voxels is more than the format's 2\^31"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"^grid\.shape: 2048x2048x1024 = 4294967296 voxels is more than the format's 2\^31",
+    ):
         parse_scenario(data)
     data = b.scenario(shape=(1024, 1024, 512))
     with pytest.raises(ScenarioError, match=r"^grid\.shape: .* beyond dtapp's limit of 268435456"):

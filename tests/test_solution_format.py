@@ -23,7 +23,7 @@ def test_round_trip_keeps_full_precision(tmp_path: Path) -> None:
     assert again.paths[0].times.tolist() == [0.1 + 0.2, 1.0 / 3.0 + 1e-13]
     assert again.paths[0].cells.dtype == np.int64
     assert again.stats == {"conflicts": 0, "runtime_s": 0.5}
-    assert '[1, 1, 0, 0.30000000000000004]' in out.read_text()
+    assert "[1, 1, 0, 0.30000000000000004]" in out.read_text()
 
 
 @pytest.mark.parametrize(
@@ -35,9 +35,18 @@ def test_round_trip_keeps_full_precision(tmp_path: Path) -> None:
         (lambda d: d.update(paths={}), "paths: must be a list"),
         (lambda d: d["paths"][0].pop("uav"), "paths[0].uav: required key is missing"),
         (lambda d: d["paths"][0].update(colour=1), "paths[0].colour: unknown key"),
-        (lambda d: d["paths"][0]["waypoints"][2].pop(), "paths[0].waypoints[2]: must be a list of 4"),
-        (lambda d: d["paths"][0]["waypoints"][2].__setitem__(0, 1.5), "paths[0].waypoints[2][0]: must be an integer"),
-        (lambda d: d["paths"][0]["waypoints"][2].__setitem__(3, "late"), "paths[0].waypoints[2][3]: must be a number"),
+        (
+            lambda d: d["paths"][0]["waypoints"][2].pop(),
+            "paths[0].waypoints[2]: must be a list of 4",
+        ),
+        (
+            lambda d: d["paths"][0]["waypoints"][2].__setitem__(0, 1.5),
+            "paths[0].waypoints[2][0]: must be an integer",
+        ),
+        (
+            lambda d: d["paths"][0]["waypoints"][2].__setitem__(3, "late"),
+            "paths[0].waypoints[2][3]: must be a number",
+        ),
         (lambda d: d.update(stats={"conflicts": -1}), "stats.conflicts: must be >= 0"),
         (lambda d: d.update(stats={"conflicts": 1.5}), "stats.conflicts: must be an integer"),
         (lambda d: d.update(stats=[]), "stats: must be an object"),

@@ -20,14 +20,18 @@ def checker(request: pytest.FixtureRequest) -> Any:
     return CHECKERS[request.param]
 
 
-def check(scenario: dict[str, Any], solution: dict[str, Any], checker: Any = find_conflicts) -> ValidationReport:
+def check(
+    scenario: dict[str, Any], solution: dict[str, Any], checker: Any = find_conflicts
+) -> ValidationReport:
     return validate(parse_scenario(scenario), parse_solution(solution), checker)
 
 
 def one_uav(**fields: Any) -> tuple[dict[str, Any], dict[str, Any]]:
     s = b.scenario([b.uav(**fields)])
     u = s["uavs"][0]
-    rows = b.roundtrip_rows(tuple(u["hub"]), tuple(u["delivery"]), u["t_init"], u["wait"], u["speed"])
+    rows = b.roundtrip_rows(
+        tuple(u["hub"]), tuple(u["delivery"]), u["t_init"], u["wait"], u["speed"]
+    )
     return s, b.solution([b.path(u["id"], rows)])
 
 
@@ -70,15 +74,26 @@ def _shift(rows: list[list[float]], start: int, dt: float) -> None:
 
 MUTATIONS: dict[str, Any] = {
     "motion: wrong duration": ("motion", lambda s, rows: rows[2].__setitem__(3, rows[2][3] + 0.01)),
-    "motion: jump": ("motion", lambda s, rows: rows[2].__setitem__(0, rows[2][0] + 1) or _shift(rows, 2, 0)),
+    "motion: jump": (
+        "motion",
+        lambda s, rows: rows[2].__setitem__(0, rows[2][0] + 1) or _shift(rows, 2, 0),
+    ),
     "motion: outside grid": ("motion", lambda s, rows: rows[2].__setitem__(1, -1)),
     "roundtrip: early take-off": ("roundtrip", lambda s, rows: _shift(rows, 0, -0.5)),
     "roundtrip: does not return": ("roundtrip", lambda s, rows: rows.__delitem__(slice(-2, None))),
     "delivery: short wait": ("delivery", lambda s, rows: _shift(rows, 5, -0.5)),
     "delivery: deadline": ("delivery", lambda s, rows: s["uavs"][0].update(deadline=4.9)),
     "delivery: endurance": ("delivery", lambda s, rows: s["uavs"][0].update(endurance=9.9)),
-    "obstacles: in a building": ("obstacles", lambda s, rows: s.update(obstacles={"voxels": [[3, 1, 0]]})),
-    "nfz: through an active zone": ("nfz", lambda s, rows: s.update(no_fly_zones=[{"id": "z", "voxels": [[3, 1, 0]], "t_start": 0.0, "t_end": 100.0}])),
+    "obstacles: in a building": (
+        "obstacles",
+        lambda s, rows: s.update(obstacles={"voxels": [[3, 1, 0]]}),
+    ),
+    "nfz: through an active zone": (
+        "nfz",
+        lambda s, rows: s.update(
+            no_fly_zones=[{"id": "z", "voxels": [[3, 1, 0]], "t_start": 0.0, "t_end": 100.0}]
+        ),
+    ),
     "separation: a second UAV hovers on the route": ("separation", lambda s, rows: None),
     "claims: wrong conflict count": ("claims", lambda s, rows: None),
 }
@@ -93,7 +108,9 @@ def test_each_mutation_is_flagged_by_exactly_its_rule(name: str) -> None:
     edit(s, rows)
     if rule == "separation":
         # hovers 1 m above the route while u0 passes below: R = 0.5 + 1.0
-        s["uavs"].append(b.uav("u1", hub=(3, 1, 1), delivery=(3, 1, 2), radius=1.0, mission="outbound"))
+        s["uavs"].append(
+            b.uav("u1", hub=(3, 1, 1), delivery=(3, 1, 2), radius=1.0, mission="outbound")
+        )
         sol["paths"].append(b.path("u1", [[3, 1, 1, 1.0], [3, 1, 1, 20.0], [3, 1, 2, 21.0]]))
     if rule == "claims":
         sol["stats"] = {"conflicts": 1}
@@ -118,7 +135,9 @@ def test_corner_rule_only_without_corner_cutting() -> None:
 # midpoint of the move [2,1,0] -> [3,1,0]) and leaves it at t = 3.5.
 
 
-def _nfz(t_start: float, t_end: float, voxel: tuple[int, int, int] = (3, 1, 0)) -> list[dict[str, Any]]:
+def _nfz(
+    t_start: float, t_end: float, voxel: tuple[int, int, int] = (3, 1, 0)
+) -> list[dict[str, Any]]:
     return [{"id": "z", "voxels": [list(voxel)], "t_start": t_start, "t_end": t_end}]
 
 
@@ -165,7 +184,15 @@ def test_nfz_during_a_wait_is_a_violation() -> None:
     rows = sol["paths"][0]["waypoints"]
     # hover at [2,1,0] for 10 s on the way out while the zone is active there
     s["uavs"][0]["delivery"] = [3, 1, 0]
-    rows[:] = [[1, 1, 0, 1.0], [2, 1, 0, 2.0], [2, 1, 0, 12.0], [3, 1, 0, 13.0], [3, 1, 0, 15.0], [2, 1, 0, 16.0], [1, 1, 0, 17.0]]
+    rows[:] = [
+        [1, 1, 0, 1.0],
+        [2, 1, 0, 2.0],
+        [2, 1, 0, 12.0],
+        [3, 1, 0, 13.0],
+        [3, 1, 0, 15.0],
+        [2, 1, 0, 16.0],
+        [1, 1, 0, 17.0],
+    ]
     assert check(s, sol).valid
     s["no_fly_zones"] = _nfz(5.0, 6.0, (2, 1, 0))
     assert rules(check(s, sol)) == {"nfz"}
@@ -174,12 +201,23 @@ def test_nfz_during_a_wait_is_a_violation() -> None:
 # ----------------------------------------------------------------- separation geometry
 
 
-def _outbound(uid: str, hub: tuple[int, int, int], delivery: tuple[int, int, int], t: float, speed: float, radius: float) -> tuple[dict[str, Any], dict[str, Any]]:
-    u = b.uav(uid, hub=hub, delivery=delivery, t_init=t, speed=speed, radius=radius, mission="outbound")
+def _outbound(
+    uid: str,
+    hub: tuple[int, int, int],
+    delivery: tuple[int, int, int],
+    t: float,
+    speed: float,
+    radius: float,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    u = b.uav(
+        uid, hub=hub, delivery=delivery, t_init=t, speed=speed, radius=radius, mission="outbound"
+    )
     return u, b.path(uid, b.straight_rows(hub, delivery, t, speed))
 
 
-def _pair(a: tuple[Any, ...], c: tuple[Any, ...], buffer: float = 0.0) -> tuple[dict[str, Any], dict[str, Any]]:
+def _pair(
+    a: tuple[Any, ...], c: tuple[Any, ...], buffer: float = 0.0
+) -> tuple[dict[str, Any], dict[str, Any]]:
     ua, pa = _outbound("a", *a)
     uc, pc = _outbound("c", *c)
     return b.scenario([ua, uc], shape=(12, 12, 6), safety_buffer=buffer), b.solution([pa, pc])
@@ -189,23 +227,29 @@ def test_head_on_conflict_of_different_sizes(checker: Any) -> None:
     s, sol = _pair(((1, 5, 1), (9, 5, 1), 1.0, 1.0, 0.5), ((9, 5, 1), (1, 5, 1), 1.0, 2.0, 1.5))
     report = check(s, sol, checker)
     assert rules(report) == {"separation"}
-    (a, c, t), = report.conflicting_pairs
+    ((a, c, t),) = report.conflicting_pairs
     assert (a, c) == ("a", "c")
     # closing speed 3 m/s from 8 m apart; a violation starts at distance 2.0 - 1e-6
     assert t == pytest.approx(1.0 + (8.0 - (2.0 - 1e-6)) / 3.0, abs=1e-9)
 
 
 def test_head_on_passes_with_vertical_separation(checker: Any) -> None:
-    s, sol = _pair(((1, 5, 1), (9, 5, 1), 1.0, 1.0, 0.5), ((9, 5, 3), (1, 5, 3), 1.0, 2.0, 0.9), buffer=0.5)
+    s, sol = _pair(
+        ((1, 5, 1), (9, 5, 1), 1.0, 1.0, 0.5), ((9, 5, 3), (1, 5, 3), 1.0, 2.0, 0.9), buffer=0.5
+    )
     assert check(s, sol, checker).valid
     s["uavs"][1]["radius"] = 1.1  # R = 2.1 > 2 m apart
     assert rules(check(s, sol, checker)) == {"separation"}
 
 
 def test_pursuit_same_speed_is_safe_faster_follower_is_not(checker: Any) -> None:
-    s, sol = _pair(((3, 5, 1), (11, 5, 1), 1.0, 1.0, 0.5), ((1, 5, 1), (9, 5, 1), 1.0, 1.0, 1.0), buffer=0.4)
+    s, sol = _pair(
+        ((3, 5, 1), (11, 5, 1), 1.0, 1.0, 0.5), ((1, 5, 1), (9, 5, 1), 1.0, 1.0, 1.0), buffer=0.4
+    )
     assert check(s, sol, checker).valid  # 2 m apart all the way, R = 1.9
-    s, sol = _pair(((3, 5, 1), (11, 5, 1), 1.0, 1.0, 0.5), ((1, 5, 1), (9, 5, 1), 1.0, 2.0, 1.0), buffer=0.4)
+    s, sol = _pair(
+        ((3, 5, 1), (11, 5, 1), 1.0, 1.0, 0.5), ((1, 5, 1), (9, 5, 1), 1.0, 2.0, 1.0), buffer=0.4
+    )
     report = check(s, sol, checker)
     assert rules(report) == {"separation"}
 
@@ -224,10 +268,12 @@ def test_separation_exactly_at_the_tolerance(buffer: float, valid: bool, checker
     ua = b.uav("a", hub=(2, 2, 1), delivery=(2, 2, 2), radius=1.0, mission="outbound")
     uc = b.uav("c", hub=(4, 2, 1), delivery=(4, 2, 2), radius=0.5, mission="outbound")
     s = b.scenario([ua, uc], safety_buffer=buffer)
-    sol = b.solution([
-        b.path("a", [[2, 2, 1, 1.0], [2, 2, 1, 5.0], [2, 2, 2, 6.0]]),
-        b.path("c", [[4, 2, 1, 1.0], [4, 2, 1, 5.0], [4, 2, 2, 6.0]]),
-    ])
+    sol = b.solution(
+        [
+            b.path("a", [[2, 2, 1, 1.0], [2, 2, 1, 5.0], [2, 2, 2, 6.0]]),
+            b.path("c", [[4, 2, 1, 1.0], [4, 2, 1, 5.0], [4, 2, 2, 6.0]]),
+        ]
+    )
     assert check(s, sol, checker).valid is valid
 
 
@@ -250,7 +296,9 @@ def test_shared_hub_land_and_take_off_at_the_same_instant(checker: Any) -> None:
 # ----------------------------------------------------------------- motion and time tolerances
 
 
-@pytest.mark.parametrize(("error", "valid"), [(0.5e-6, True), (-0.5e-6, True), (2e-6, False), (-2e-6, False)])
+@pytest.mark.parametrize(
+    ("error", "valid"), [(0.5e-6, True), (-0.5e-6, True), (2e-6, False), (-2e-6, False)]
+)
 def test_move_duration_tolerance(error: float, valid: bool) -> None:
     s, sol = one_uav()
     rows = sol["paths"][0]["waypoints"]

@@ -1,0 +1,359 @@
+"""The built-in scenario generators: ``mcs`` (the paper's Section 5) and ``city`` (Experiment 4).
+
+``mcs``: the Monte Carlo map of Section 5. A 100x100x10 grid of 1 m voxels, corner cutting
+on. Static obstacles fill levels 0-3 only, as vertical columns (buildings, trees) of one
+voxel footprint from ``z = 0`` up to a height in 1..4; ``density`` is the fraction of *all*
+grid voxels inside obstacles (0.05 -> 5,000 of 100,000 voxels), hit exactly: heights are
+drawn uniformly from 1..4 for ``round(N / 2.5)`` random columns, then single voxels are
+added to or removed from random columns until the total is ``N`` (``density < 0.4``:
+at 0.4 every column would be 4 high). UAVs: ``t_init`` uniform in
+[1, 1000] s, radius uniform in [0.5, 2.0] m, speed uniform in [1, 5] m/s, wait 10 s (the
+paper's ``w``); safety buffer (the paper's gamma) 0.5 m. Each NFZ is one box in the open
+airspace: footprint 10-30 voxels per side (uniform), levels ``z0..z1-1`` with ``z0`` uniform in
+4..6 and ``z1`` uniform in ``z0+2..10``, active on a sorted pair of uniform draws in
+[100, 500] s. Hubs and deliveries stand on the ground or on a rooftop (see
+:mod:`dtapp.plugins.generator_common`), each UAV has its own hub (until there are more UAVs
+than sites), and its delivery is a uniform other site.
+
+``city``: the city-scale map of Experiment 4. 400x400x25 voxels; the paper gives no voxel
+size, we take 1 m (a 400 m x 400 m district, 25 m ceiling); corner cutting on; safety
+buffer 0.5 m. A street grid of pitch 50 voxels with streets 8-10 voxels wide (one width per
+street line); each block splits into 1-3 by 1-3 lots (cuts jittered by up to 3 voxels); 6%
+of lots stay open (plazas, yards); the others carry one building set back 1-2 voxels from
+each lot edge: 40% low-rise (5-11 voxels high), 45% mid-rise (12-18), 15% towers (19-24, on
+a 4-8 voxel podium covering the footprint, the tower on the footprint inset by a sixth of
+each side). Every height is < 25, so the air above every roof is free; 21-23% of all voxels
+lie inside buildings (20 seeds; the tests accept 18-27%). Exactly three hubs (depots shared
+by the fleet) stand at street intersections on the ground, about 120 degrees apart around
+the map centre. Each UAV leaves from a uniform hub; ``inter_hub`` of them (default 10%) are
+inter-hub missions delivering to a ground voxel next to (one of the 8 horizontal neighbours
+of) one of the other two hubs; of the rest, 60% deliver to a rooftop and 40% to a free
+ground voxel (never a hub), uniformly. UAVs:
+``t_init`` uniform in (0, 900] s, speed uniform in [1.5, 3.0] m/s, radius uniform in
+[1.0, 2.0] m, wait 10 s. Each NFZ is one box of 500-2000 voxels (volume uniform, 3-8
+levels thick, footprint aspect ratio between 1:2 and 2:1) at ``z >= 12``, active for a
+uniform 200-600 s starting uniformly so that it ends by 1800 s.
+
+Both: NFZ boxes never contain a hub or delivery voxel or one of their 26-neighbours: the
+fleet is drawn first and an NFZ box that would is drawn again (in ``mcs`` with many UAVs this
+lifts most NFZs to start at level 6, above the rooftop sites' neighbours). Deadlines and
+endurance follow :mod:`dtapp.plugins.generator_common`: ``deadline = t_init + k T_up + W``,
+endurance ``k (T_up(out) + T_up(back)) + wait + W`` (outbound: ``k T_up + W``),
+``k = deadline_slack`` (default 2, at least 1), ``T_up`` the straight-up / cruise-level
+octile / straight-down flight time, ``W`` the ground wait until every NFZ has closed. The
+random streams are ``default_rng(seed).spawn(3)``: map, fleet, NFZs, so the same seed keeps
+the map and the fleet's endpoints and profiles when only ``nfz`` changes (the paper's
+Experiment 3 protocol); only the NFZs and the limits change. The scenario name comes from the
+config (``mcs-100-nfz2-seed7``; other non-default options are added before the seed, e.g.
+``-density0.1-outbound-slack1.5``), and the config itself is kept under ``x-generator``.
+"""
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from dtapp.hookspecs import hookimpl
+from dtapp.model import Grid, Scenario
+from dtapp.registry import Registry
+
+from . import generator_common as gc
+
+WAIT_S = 10.0
+SAFETY_BUFFER_M = 0.5
+
+
+def _help(text: str, tag: str = "") -> dict[str, str]:
+    """Field metadata: CLI help, and the tag naming a non-default value in the scenario name."""
+    return {"help": text, "tag": tag} if tag else {"help": text}
+
+
+def _check_common(config: Any) -> None:
+    gc.check_int("agents", config.agents, ge=0)
+    gc.check_int("nfz", config.nfz, ge=0)
+    gc.check_mission(config.mission)
+    gc.check_number("deadline_slack", config.deadline_slack, ge=1.0)
+    gc.check_int("seed", config.seed, ge=0)
+
+
+# ----------------------------------------------------------------------------- mcs
+
+
+@dataclass(frozen=True)
+class McsConfig:
+    """Options of ``mcs``: the paper's Section 5 Monte Carlo map (see the module docstring)."""
+
+    agents: int = field(default=100, metadata=_help("number of UAVs"))
+    nfz: int = field(default=0, metadata=_help("number of temporal no-fly zones"))
+    density: float = field(
+        default=0.05, metadata=_help("fraction of all grid voxels inside obstacles, in [0, 0.4)")
+    )
+    mission: Literal["roundtrip", "outbound"] = field(
+        default="roundtrip", metadata=_help("every UAV's mission")
+    )
+    deadline_slack: float = field(
+        default=2.0,
+        metadata=_help("deadline/endurance factor over the free-flight bound, >= 1", "slack"),
+    )
+    seed: int = field(default=0, metadata=_help("random seed (>= 0)"))
+
+    def __post_init__(self) -> None:
+        _check_common(self)
+        gc.check_number("density", self.density, ge=0.0, lt=0.4)
+
+
+MCS_SHAPE = (100, 100, 10)
+MCS_OBSTACLE_LEVELS = 4
+MCS_NFZ_SIDE = (10, 30)
+MCS_NFZ_Z0 = (4, 6)
+MCS_NFZ_WINDOW = (100.0, 500.0)
+
+
+def _mcs_nfz_box(rng: np.random.Generator) -> list[int]:
+    nx, ny, nz = MCS_SHAPE
+    sx, sy = (int(s) for s in rng.integers(MCS_NFZ_SIDE[0], MCS_NFZ_SIDE[1] + 1, 2))
+    x0, y0 = int(rng.integers(0, nx - sx + 1)), int(rng.integers(0, ny - sy + 1))
+    z0 = int(rng.integers(MCS_NFZ_Z0[0], MCS_NFZ_Z0[1] + 1))
+    z1 = int(rng.integers(z0 + 2, nz + 1))
+    return [x0, y0, z0, x0 + sx, y0 + sy, z1]
+
+
+class McsGenerator:
+    """``mcs``: the paper's Section 5 Monte Carlo map and fleet."""
+
+    config_type = McsConfig
+
+    def generate(self, config: McsConfig) -> Scenario:
+        if not isinstance(config, McsConfig):
+            raise TypeError(f"mcs needs an McsConfig, got {type(config).__name__}")
+        map_rng, fleet_rng, nfz_rng = np.random.default_rng(config.seed).spawn(3)
+        height = gc.column_heights(map_rng, MCS_SHAPE, config.density, MCS_OBSTACLE_LEVELS)
+        n = config.agents
+        sites = np.arange(height.size, dtype=np.int64)
+        rounds = max(1, math.ceil(n / len(sites)))
+        hub_flat = np.concatenate([fleet_rng.permutation(sites) for _ in range(rounds)])[:n]
+        delivery_flat = gc.other_than(fleet_rng, sites, hub_flat)
+        t_init = fleet_rng.uniform(1.0, 1000.0, n)
+        speed = fleet_rng.uniform(1.0, 5.0, n)
+        radius = fleet_rng.uniform(0.5, 2.0, n)
+        hub, delivery = gc.site_cells(hub_flat, height), gc.site_cells(delivery_flat, height)
+        intervals = np.sort(nfz_rng.uniform(*MCS_NFZ_WINDOW, (config.nfz, 2)), axis=1)
+        boxes = gc.place_boxes(nfz_rng, config.nfz, _mcs_nfz_box, np.concatenate([hub, delivery]))
+        return gc.assemble(
+            "mcs",
+            config,
+            Grid(shape=MCS_SHAPE, voxel_size=1.0, corner_cutting=True),
+            gc.columns_to_boxes(height),
+            boxes,
+            intervals,
+            hub=hub,
+            delivery=delivery,
+            t_init=t_init,
+            speed=speed,
+            radius=radius,
+            wait=WAIT_S,
+            safety_buffer=SAFETY_BUFFER_M,
+        )
+
+
+# ----------------------------------------------------------------------------- city
+
+
+@dataclass(frozen=True)
+class CityConfig:
+    """Options of ``city``: the paper's Experiment 4 city-scale map (see the module docstring)."""
+
+    agents: int = field(default=100, metadata=_help("number of UAVs"))
+    nfz: int = field(default=0, metadata=_help("number of temporal no-fly zones"))
+    mission: Literal["roundtrip", "outbound"] = field(
+        default="roundtrip", metadata=_help("every UAV's mission")
+    )
+    deadline_slack: float = field(
+        default=2.0,
+        metadata=_help("deadline/endurance factor over the free-flight bound, >= 1", "slack"),
+    )
+    inter_hub: float = field(
+        default=0.1, metadata=_help("fraction of UAVs delivering next to another hub, in [0, 1]")
+    )
+    seed: int = field(default=0, metadata=_help("random seed (>= 0)"))
+
+    def __post_init__(self) -> None:
+        _check_common(self)
+        gc.check_number("inter_hub", self.inter_hub, ge=0.0, le=1.0)
+
+
+CITY_SHAPE = (400, 400, 25)
+CITY_PITCH = 50
+CITY_STREET = (8, 10)
+CITY_LOTS = ((1, 2, 3), (0.2, 0.5, 0.3))
+CITY_OPEN_LOT = 0.06
+CITY_SETBACK = (1, 2)
+CITY_HEIGHTS = ((0.40, 5, 11), (0.45, 12, 18), (0.15, 19, 24))
+CITY_PODIUM = (4, 8)
+CITY_ROOFTOP_SHARE = 0.6
+CITY_NFZ_VOLUME = (500, 2000)
+CITY_NFZ_LEVELS = (3, 8)
+CITY_NFZ_Z0 = 12
+CITY_NFZ_DURATION = (200.0, 600.0)
+CITY_NFZ_HORIZON = 1800.0
+CITY_T_MAX = 900.0
+RING = np.array([(dx, dy, 0) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if dx or dy], np.int64)
+
+
+def _blocks(rng: np.random.Generator, size: int) -> list[tuple[int, int]]:
+    """Half-open blocks between street lines centred every pitch (edges included)."""
+    centres = list(range(0, size + 1, CITY_PITCH))
+    widths = rng.integers(CITY_STREET[0], CITY_STREET[1] + 1, len(centres))
+    edges = [
+        (c - int(w) // 2, c - int(w) // 2 + int(w)) for c, w in zip(centres, widths, strict=True)
+    ]
+    return [(a[1], b[0]) for a, b in itertools.pairwise(edges) if b[0] > a[1]]
+
+
+def _lots(rng: np.random.Generator, a: int, b: int) -> list[tuple[int, int]]:
+    n = int(rng.choice(CITY_LOTS[0], p=CITY_LOTS[1]))
+    cuts = [a + round((b - a) * k / n) + int(rng.integers(-3, 4)) for k in range(1, n)]
+    bounds = [a, *cuts, b]
+    return list(itertools.pairwise(bounds))
+
+
+def _building(rng: np.random.Generator, x: tuple[int, int], y: tuple[int, int]) -> list[list[int]]:
+    """The boxes of one lot's building (none for an open lot)."""
+    if rng.random() < CITY_OPEN_LOT:
+        return []
+    s = rng.integers(CITY_SETBACK[0], CITY_SETBACK[1] + 1, 4)
+    x0, x1, y0, y1 = x[0] + int(s[0]), x[1] - int(s[1]), y[0] + int(s[2]), y[1] - int(s[3])
+    if x1 - x0 < 3 or y1 - y0 < 3:
+        return []
+    shares = [c[0] for c in CITY_HEIGHTS]
+    _, lo, hi = CITY_HEIGHTS[int(rng.choice(len(CITY_HEIGHTS), p=shares))]
+    h = int(rng.integers(lo, hi + 1))
+    if lo < CITY_HEIGHTS[-1][1]:
+        return [[x0, y0, 0, x1, y1, h]]
+    podium = int(rng.integers(CITY_PODIUM[0], CITY_PODIUM[1] + 1))
+    ix, iy = (x1 - x0) // 6, (y1 - y0) // 6
+    return [[x0, y0, 0, x1, y1, podium], [x0 + ix, y0 + iy, 0, x1 - ix, y1 - iy, h]]
+
+
+def city_buildings(rng: np.random.Generator) -> gc.IntArray:
+    """Every building box of the street grid, block by block."""
+    nx, ny, _ = CITY_SHAPE
+    boxes: list[list[int]] = []
+    for bx in _blocks(rng, nx):
+        for by in _blocks(rng, ny):
+            for lx in _lots(rng, *bx):
+                for ly in _lots(rng, *by):
+                    boxes.extend(_building(rng, lx, ly))
+    return np.asarray(boxes, dtype=np.int64).reshape(-1, 6)
+
+
+def city_hubs(rng: np.random.Generator) -> gc.IntArray:
+    """Three interior street intersections about 120 degrees apart around the centre."""
+    nx, ny, _ = CITY_SHAPE
+    radius = rng.uniform(110.0, 150.0)
+    angles = rng.uniform(0.0, 2 * math.pi) + np.arange(3) * (2 * math.pi / 3)
+    hubs = []
+    for size, trig in ((nx, np.cos), (ny, np.sin)):
+        k = np.rint((size / 2 + radius * trig(angles)) / CITY_PITCH).astype(np.int64)
+        hubs.append(np.clip(k, 1, size // CITY_PITCH - 1) * CITY_PITCH)
+    out = np.stack([*hubs, np.zeros(3, np.int64)], axis=1)
+    if len(np.unique(out, axis=0)) != 3:
+        raise AssertionError(f"hubs coincide: {out.tolist()}")
+    return out
+
+
+def _city_nfz_box(rng: np.random.Generator) -> list[int]:
+    nx, ny, nz = CITY_SHAPE
+    while True:
+        volume = rng.uniform(*CITY_NFZ_VOLUME)
+        levels = int(rng.integers(CITY_NFZ_LEVELS[0], CITY_NFZ_LEVELS[1] + 1))
+        aspect = math.exp(rng.uniform(-math.log(2.0), math.log(2.0)))
+        sx = max(1, round(math.sqrt(volume / levels * aspect)))
+        sy = max(1, round(volume / levels / sx))
+        if CITY_NFZ_VOLUME[0] <= sx * sy * levels <= CITY_NFZ_VOLUME[1] and sx <= nx and sy <= ny:
+            break
+    x0, y0 = int(rng.integers(0, nx - sx + 1)), int(rng.integers(0, ny - sy + 1))
+    z0 = int(rng.integers(CITY_NFZ_Z0, nz - levels + 1))
+    return [x0, y0, z0, x0 + sx, y0 + sy, z0 + levels]
+
+
+def _city_intervals(rng: np.random.Generator, count: int) -> gc.FloatArray:
+    duration = rng.uniform(*CITY_NFZ_DURATION, count)
+    start = rng.uniform(0.0, 1.0, count) * (CITY_NFZ_HORIZON - duration)
+    return np.stack([start, np.minimum(start + duration, CITY_NFZ_HORIZON)], axis=1)
+
+
+class CityGenerator:
+    """``city``: the paper's Experiment 4 city-scale map, three hubs and the fleet."""
+
+    config_type = CityConfig
+
+    def generate(self, config: CityConfig) -> Scenario:
+        if not isinstance(config, CityConfig):
+            raise TypeError(f"city needs a CityConfig, got {type(config).__name__}")
+        map_rng, fleet_rng, nfz_rng = np.random.default_rng(config.seed).spawn(3)
+        buildings = city_buildings(map_rng)
+        hubs = city_hubs(map_rng)
+        height = gc.boxes_height(CITY_SHAPE, buildings)
+        square = (hubs[:, None] + np.vstack([np.zeros(3, np.int64), RING])).reshape(-1, 3)
+        if np.any(height[square[:, 0], square[:, 1]]):
+            raise AssertionError("a hub or one of its neighbours is not in a street")
+        n = config.agents
+        own = fleet_rng.integers(0, 3, n)
+        draw = fleet_rng.random(n)
+        roof_pool = np.flatnonzero(height > 0)
+        ground = height == 0
+        ground[hubs[:, 0], hubs[:, 1]] = False
+        ground_pool = np.flatnonzero(ground)
+        roof = roof_pool[fleet_rng.integers(0, len(roof_pool), n)]
+        street = ground_pool[fleet_rng.integers(0, len(ground_pool), n)]
+        other = (own + fleet_rng.integers(1, 3, n)) % 3
+        next_to = hubs[other] + RING[fleet_rng.integers(0, len(RING), n)]
+        inter = draw < config.inter_hub
+        on_roof = draw < config.inter_hub + (1.0 - config.inter_hub) * CITY_ROOFTOP_SHARE
+        delivery = np.where(
+            inter[:, None],
+            next_to,
+            gc.site_cells(np.where(on_roof, roof, street), height),
+        )
+        hub = hubs[own]
+        t_init = CITY_T_MAX - fleet_rng.uniform(0.0, CITY_T_MAX, n)
+        speed = fleet_rng.uniform(1.5, 3.0, n)
+        radius = fleet_rng.uniform(1.0, 2.0, n)
+        intervals = _city_intervals(nfz_rng, config.nfz)
+        endpoints = np.concatenate([hubs, delivery])
+        boxes = gc.place_boxes(nfz_rng, config.nfz, _city_nfz_box, endpoints)
+        return gc.assemble(
+            "city",
+            config,
+            Grid(shape=CITY_SHAPE, voxel_size=1.0, corner_cutting=True),
+            buildings,
+            boxes,
+            intervals,
+            hub=hub,
+            delivery=delivery,
+            t_init=t_init,
+            speed=speed,
+            radius=radius,
+            wait=WAIT_S,
+            safety_buffer=SAFETY_BUFFER_M,
+        )
+
+
+# ----------------------------------------------------------------------------- registration
+
+
+@hookimpl
+def dtapp_register_generators(registry: Registry) -> None:
+    registry.add(
+        "mcs",
+        McsGenerator,
+        "Monte Carlo map of the paper's Sec. 5: 100x100x10, obstacles in levels 0-3",
+    )
+    registry.add(
+        "city",
+        CityGenerator,
+        "city-scale map of the paper's Experiment 4: 400x400x25, three hubs, buildings",
+    )
