@@ -166,7 +166,9 @@ def _voxel_set(
     if "voxels" not in o and "boxes" not in o:
         raise r.fail(path, "needs 'voxels' and/or 'boxes'")
     vpath, bpath = join(path, "voxels"), join(path, "boxes")
-    voxels = [_cell(r, v, join(vpath, k), shape) for k, v in enumerate(r.lst(o.get("voxels", []), vpath))]
+    voxels = [
+        _cell(r, v, join(vpath, k), shape) for k, v in enumerate(r.lst(o.get("voxels", []), vpath))
+    ]
     boxes = []
     for k, b in enumerate(r.lst(o.get("boxes", []), bpath)):
         here = join(bpath, k)
@@ -193,7 +195,9 @@ def _no_fly_zones(r: Reader, value: Any, shape: tuple[int, int, int]) -> tuple[N
         o = r.obj(item, path, required=("id", "t_start", "t_end"), optional=("voxels", "boxes"))
         zone_id = r.string(o["id"], join(path, "id"), nonempty=True)
         if zone_id in seen:
-            raise r.fail(join(path, "id"), f"duplicate id {zone_id!r} (also no_fly_zones[{seen[zone_id]}])")
+            raise r.fail(
+                join(path, "id"), f"duplicate id {zone_id!r} (also no_fly_zones[{seen[zone_id]}])"
+            )
         seen[zone_id] = k
         t_start = r.number(o["t_start"], join(path, "t_start"), ge=0.0)
         t_end = r.number(o["t_end"], join(path, "t_end"), ge=t_start)
@@ -245,7 +249,9 @@ def _fleet(r: Reader, value: Any, grid: Grid) -> Fleet:
             endurance[k] = r.number(o["endurance"], join(path, "endurance"), gt=0.0)
         mission = o.get("mission", "roundtrip")
         if mission not in MISSIONS:
-            raise r.fail(join(path, "mission"), f"must be one of {list(MISSIONS)}, got {describe(mission)}")
+            raise r.fail(
+                join(path, "mission"), f"must be one of {list(MISSIONS)}, got {describe(mission)}"
+            )
         outbound[k] = mission == "outbound"
         extensions.append(r.extensions(o))
     return Fleet(
@@ -362,9 +368,12 @@ def parse_solution(data: Any) -> Solution:
     if status not in STATUSES:
         raise r.fail("status", f"must be one of {list(STATUSES)}, got {describe(status)}")
     scenario = r.string(top.get("scenario", ""), "scenario")
-    paths = tuple(_path(r, item, join("paths", k)) for k, item in enumerate(r.lst(top["paths"], "paths")))
+    paths = tuple(
+        _path(r, item, join("paths", k)) for k, item in enumerate(r.lst(top["paths"], "paths"))
+    )
     rejected = tuple(
-        r.string(v, join("rejected", k)) for k, v in enumerate(r.lst(top.get("rejected", []), "rejected"))
+        r.string(v, join("rejected", k))
+        for k, v in enumerate(r.lst(top.get("rejected", []), "rejected"))
     )
     reasons_obj = top.get("reasons", {})
     if not isinstance(reasons_obj, dict):

@@ -40,7 +40,9 @@ class Registry:
             raise ValueError(f"{self.kind} name {name!r} must be a non-empty word")
         if name in self._parts:
             other = self._parts[name].plugin
-            raise ValueError(f"{self.kind} {name!r} is registered twice ({other}, {self.current_plugin})")
+            raise ValueError(
+                f"{self.kind} {name!r} is registered twice ({other}, {self.current_plugin})"
+            )
         first_line = description.strip().splitlines()[0] if description.strip() else ""
         self._parts[name] = Part(name, factory, first_line, self.current_plugin)
 

@@ -153,7 +153,9 @@ def validate(
     pairs = checker(segments, fleet.radius, scenario.safety_buffer, SEPARATION_TOL)
     vs = scenario.grid.voxel_size
     conflicting = []
-    for a, b, t, pa in zip(pairs.a.tolist(), pairs.b.tolist(), pairs.time.tolist(), pairs.pos_a, strict=True):
+    for a, b, t, pa in zip(
+        pairs.a.tolist(), pairs.b.tolist(), pairs.time.tolist(), pairs.pos_a, strict=True
+    ):
         ids = (fleet.ids[a], fleet.ids[b])
         conflicting.append((*ids, t))
         voxel = tuple(int(c) for c in np.rint(pa / vs))
@@ -276,14 +278,24 @@ def _path_violations(scenario: Scenario, row: int, path: UavPath) -> list[Violat
                 leave += 1
             stay = times[leave] - times[tau]
             if stay < fleet.wait[row] - TIME_TOL:
-                flag("delivery", f"stays {stay!r} s at the delivery, less than wait {fleet.wait[row]!r} s", tau)
+                flag(
+                    "delivery",
+                    f"stays {stay!r} s at the delivery, less than wait {fleet.wait[row]!r} s",
+                    tau,
+                )
         deadline = fleet.deadline[row]
         if not np.isnan(deadline) and times[tau] > deadline + TIME_TOL:
-            flag("delivery", f"reaches the delivery at {times[tau]!r}, after the deadline {deadline!r}", tau)
+            flag(
+                "delivery",
+                f"reaches the delivery at {times[tau]!r}, after the deadline {deadline!r}",
+                tau,
+            )
     endurance = fleet.endurance[row]
     airborne = times[-1] - times[0]
     if not np.isnan(endurance) and airborne > endurance + TIME_TOL:
-        flag("delivery", f"airborne {airborne!r} s, longer than the endurance {endurance!r} s", n - 1)
+        flag(
+            "delivery", f"airborne {airborne!r} s, longer than the endurance {endurance!r} s", n - 1
+        )
 
     if not inside.all():
         return out  # cells outside the grid cannot be looked up for rules 3 and 4
@@ -336,7 +348,9 @@ def occupancy_intervals(
     return occ_cells, starts, ends
 
 
-def _nfz_violations(scenario: Scenario, row: int, path: UavPath, move: NDArray[np.bool_]) -> list[Violation]:
+def _nfz_violations(
+    scenario: Scenario, row: int, path: UavPath, move: NDArray[np.bool_]
+) -> list[Violation]:
     if not scenario.no_fly_zones or len(path) < 2:
         return []
     fleet, grid = scenario.fleet, scenario.grid
@@ -400,7 +414,9 @@ def _claim_violations(
     else:
         for uav in missing:
             if uav not in rejected:
-                out.append(_claim(f"status {status!r} but {uav!r} has no path and is not rejected", uav))
+                out.append(
+                    _claim(f"status {status!r} but {uav!r} has no path and is not rejected", uav)
+                )
     if status == "partial" and not missing:
         out.append(_claim("status 'partial' but every UAV has a path"))
     if status == "failed" and n_conflicts == 0:
@@ -413,5 +429,3 @@ def _claim_violations(
         if abs(claimed - flowtime) > TIME_TOL * max(1, len(chosen)):
             out.append(_claim(f"stats.flowtime is {claimed!r}, the plan's is {flowtime!r}"))
     return out
-
-

@@ -22,5 +22,7 @@ def _reference() -> ConflictChecker:
 
 @hookimpl
 def dtapp_register_conflict_checkers(registry: Registry) -> None:
-    registry.add("taichi", _taichi, "compiled Taichi kernel: space-time hash broad phase, exact CPA")
+    registry.add(
+        "taichi", _taichi, "compiled Taichi kernel: space-time hash broad phase, exact CPA"
+    )
     registry.add("numpy-reference", _reference, "pure NumPy brute force over all segment pairs")
