@@ -5,6 +5,10 @@ when the first kernel is needed, with its banner silenced (``ENABLE_TAICHI_HEADE
 before the import, stdout redirected around ``ti.init``, which prints unconditionally).
 Times and positions are 64-bit floats without fast-math: the format's tolerances are 1e-6 s,
 far below what f32 arithmetic keeps over a few hundred summed move times.
+
+Side effect worth knowing: ``ti.init`` switches the calling thread's CPU to flush subnormal
+floats to zero, so afterwards even Python's own ``float("5e-324")`` gives ``0.0``. Nothing in
+dtapp depends on numbers below 2.2e-308, and tests must not generate them.
 """
 
 from __future__ import annotations

@@ -276,9 +276,9 @@ def test_constructive_path_is_free(make: Any, index: int) -> None:
 @given(
     agents=st.integers(0, 300),
     nfz=st.integers(0, 5),
-    density=st.floats(0.0, 0.39),
+    density=st.floats(0.0, 0.39, allow_subnormal=False),
     mission=st.sampled_from(["roundtrip", "outbound"]),
-    slack=st.floats(1.0, 4.0),
+    slack=st.floats(1.0, 4.0, allow_subnormal=False),
     seed=st.integers(0, 2**32),
 )
 def test_mcs_invariants_hold_for_any_config(
