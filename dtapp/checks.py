@@ -30,6 +30,18 @@ def join(path: str, key: str | int) -> str:
     return key if path == ROOT else f"{path}.{key}"
 
 
+INT_LIMIT = 2**62
+"""Largest magnitude accepted for a JSON integer (voxel indices, counts): fits int64 math."""
+
+
+def number_text(value: float) -> str:
+    """A bound or value for a message: ``0`` for 0.0, full precision otherwise."""
+    value = float(value)
+    if value.is_integer() and abs(value) < 1e15:
+        return str(int(value))
+    return repr(value)
+
+
 def describe(value: Any) -> str:
     """Short rendering of an offending value for an error message."""
     if isinstance(value, NonFinite):
@@ -45,6 +57,10 @@ def describe(value: Any) -> str:
     if isinstance(value, str):
         text = value if len(value) <= 40 else value[:37] + "..."
         return repr(text)
+    if isinstance(value, int) and abs(value) > 10**15:
+        return f"an integer of {len(str(abs(value)))} digits"
+    if isinstance(value, float):
+        return number_text(value)
     return repr(value)
 
 
@@ -77,6 +93,14 @@ class Reader:
         for key in required:
             if key not in value:
                 raise self.fail(join(path, key), "required key is missing")
+        return value
+
+    def mapping(self, value: Any, path: str) -> dict[str, Any]:
+        """A JSON object with free-form keys (given once each)."""
+        if not isinstance(value, dict):
+            raise self.fail(path, f"must be an object, got {describe(value)}")
+        if isinstance(value, JsonObject) and value.duplicates:
+            raise self.fail(join(path, value.duplicates[0]), "key given more than once")
         return value
 
     def extensions(self, value: dict[str, Any]) -> dict[str, Any]:
@@ -115,20 +139,26 @@ class Reader:
             raise self.fail(path, f"must be a finite number, got {value.literal}")
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.fail(path, f"must be a number, got {describe(value)}")
-        number = float(value)
+        try:
+            number = float(value)
+        except OverflowError:
+            number = math.inf
         if not math.isfinite(number):
             raise self.fail(path, f"must be a finite number, got {describe(value)}")
         if gt is not None and not number > gt:
-            raise self.fail(path, f"must be > {gt:g}, got {describe(value)}")
+            raise self.fail(path, f"must be > {number_text(gt)}, got {describe(value)}")
         if ge is not None and not number >= ge:
-            raise self.fail(path, f"must be >= {ge:g}, got {describe(value)}")
+            raise self.fail(path, f"must be >= {number_text(ge)}, got {describe(value)}")
         if le is not None and not number <= le:
-            raise self.fail(path, f"must be <= {le:g}, got {describe(value)}")
+            raise self.fail(path, f"must be <= {number_text(le)}, got {describe(value)}")
         return number
 
     def integer(self, value: Any, path: str, *, ge: int | None = None) -> int:
+        """A JSON integer (``1.0`` is not one) of magnitude below 2^62."""
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(path, f"must be an integer, got {describe(value)}")
+        if abs(value) >= INT_LIMIT:
+            raise self.fail(path, f"must be an integer of magnitude < 2^62, got {describe(value)}")
         if ge is not None and value < ge:
             raise self.fail(path, f"must be >= {ge}, got {value}")
         return value

@@ -10,16 +10,18 @@ atomically.
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Mapping
-from datetime import datetime, timedelta
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from dtapp import jsontext
 from dtapp.atomic import write_text_atomic
-from dtapp.checks import ROOT, Reader, describe, join
+from dtapp.checks import INT_LIMIT, ROOT, Reader, describe, join, number_text
 from dtapp.errors import ScenarioError, SolutionError
 from dtapp.model import (
     MISSIONS,
@@ -65,6 +67,16 @@ def _loads(text: str, error: type[Exception]) -> Any:
         raise error(str(err)) from None
 
 
+def _check_format(r: Reader, data: Any, expected: str) -> None:
+    """The ``format`` key is judged before anything else: it says what the rest should be."""
+    if not isinstance(data, dict):
+        raise r.fail(ROOT, f"must be an object, got {describe(data)}")
+    if "format" not in data:
+        raise r.fail("format", f"required key is missing (expected {expected!r})")
+    if data["format"] != expected:
+        raise r.fail("format", f"must be {expected!r}, got {describe(data['format'])}")
+
+
 # ----------------------------------------------------------------------------- scenario
 
 
@@ -80,10 +92,8 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
 def parse_scenario(data: Any, *, max_voxels: int = MAX_VOXELS) -> Scenario:
     """Check parsed JSON against ``dtapp-scenario/1`` and build the :class:`Scenario`."""
     r = Reader(ScenarioError)
+    _check_format(r, data, SCENARIO_FORMAT)
     top = r.obj(data, ROOT, required=("format", "grid", "uavs"), optional=_SCENARIO_KEYS)
-    fmt = top["format"]
-    if fmt != SCENARIO_FORMAT:
-        raise r.fail("format", f"must be {SCENARIO_FORMAT!r}, got {describe(fmt)}")
     name = r.string(top.get("name", ""), "name")
     grid = _grid(r, top["grid"], max_voxels)
     time_origin = _time_origin(r, top["time_origin"]) if "time_origin" in top else None
@@ -94,7 +104,8 @@ def parse_scenario(data: Any, *, max_voxels: int = MAX_VOXELS) -> Scenario:
         else VoxelSet()
     )
     zones = _no_fly_zones(r, top.get("no_fly_zones", []), grid.shape)
-    fleet = _fleet(r, top["uavs"], grid)
+    mask = None if obstacles.is_empty() else obstacles.mask(grid.shape)
+    fleet = _fleet(r, top["uavs"], grid, mask)
     scenario = Scenario(
         grid=grid,
         fleet=fleet,
@@ -105,7 +116,8 @@ def parse_scenario(data: Any, *, max_voxels: int = MAX_VOXELS) -> Scenario:
         time_origin=time_origin,
         extensions=r.extensions(top),
     )
-    _check_free_endpoints(r, scenario)
+    if mask is not None:
+        scenario.__dict__["obstacle_mask"] = mask  # the cached_property, computed once
     return scenario
 
 
@@ -130,6 +142,7 @@ def _grid(r: Reader, value: Any, max_voxels: int) -> Grid:
             lat=r.number(o["lat"], "grid.geo.lat", ge=-90.0, le=90.0),
             lng=r.number(o["lng"], "grid.geo.lng", ge=-180.0, le=180.0),
             alt_m=r.number(o["alt_m"], "grid.geo.alt_m"),
+            extensions=r.extensions(o),
         )
     return Grid(
         shape=(dims[0], dims[1], dims[2]),
@@ -140,14 +153,28 @@ def _grid(r: Reader, value: Any, max_voxels: int) -> Grid:
     )
 
 
+_RFC3339 = re.compile(
+    r"(\d{4})-(\d{2})-(\d{2})[Tt](\d{2}):(\d{2}):(\d{2})(\.\d+)?([Zz]|[+-]\d{2}:\d{2})"
+)
+
+
 def _time_origin(r: Reader, value: Any) -> str:
+    """An RFC 3339 timestamp in UTC (``Z`` or ``+00:00``; a leap second ``:60`` is allowed)."""
     text = r.string(value, "time_origin")
-    try:
-        stamp = datetime.fromisoformat(text)
-    except ValueError:
-        raise r.fail("time_origin", f"must be an RFC 3339 timestamp, got {text!r}") from None
-    if "T" not in text.upper() or stamp.utcoffset() != timedelta(0):
-        raise r.fail("time_origin", f"must be an RFC 3339 UTC timestamp, got {text!r}")
+    match = _RFC3339.fullmatch(text)
+    valid = match is not None
+    if match is not None:
+        year, month, day, hour, minute, second = (int(g) for g in match.groups()[:6])
+        try:
+            datetime(year, month, day, hour, minute, min(second, 59))
+        except ValueError:
+            valid = False
+        valid = valid and second <= 60
+    if not valid:
+        raise r.fail("time_origin", f"must be an RFC 3339 timestamp, got {text!r}")
+    assert match is not None
+    if match.group(8) not in ("Z", "z", "+00:00"):
+        raise r.fail("time_origin", f"must be an RFC 3339 UTC timestamp (Z), got {text!r}")
     return text
 
 
@@ -206,7 +233,7 @@ def _no_fly_zones(r: Reader, value: Any, shape: tuple[int, int, int]) -> tuple[N
     return tuple(zones)
 
 
-def _fleet(r: Reader, value: Any, grid: Grid) -> Fleet:
+def _fleet(r: Reader, value: Any, grid: Grid, mask: NDArray[np.bool_] | None) -> Fleet:
     items = r.lst(value, "uavs")
     n = len(items)
     ids: list[str] = []
@@ -231,8 +258,12 @@ def _fleet(r: Reader, value: Any, grid: Grid) -> Fleet:
             raise r.fail(join(path, "id"), f"duplicate id {uav!r} (also uavs[{seen[uav]}])")
         seen[uav] = k
         ids.append(uav)
-        hub[k] = _cell(r, o["hub"], join(path, "hub"), grid.shape)
-        delivery[k] = _cell(r, o["delivery"], join(path, "delivery"), grid.shape)
+        for key, cells in (("hub", hub), ("delivery", delivery)):
+            here = join(path, key)
+            cell = _cell(r, o[key], here, grid.shape)
+            if mask is not None and mask[cell[0], cell[1], cell[2]]:
+                raise r.fail(here, f"{cell} is inside an obstacle")
+            cells[k] = cell
         if np.array_equal(hub[k], delivery[k]):
             raise r.fail(join(path, "delivery"), "must differ from the hub")
         cols["t_init"][k] = r.number(o["t_init"], join(path, "t_init"), gt=0.0)
@@ -244,7 +275,9 @@ def _fleet(r: Reader, value: Any, grid: Grid) -> Fleet:
             here = join(path, "deadline")
             deadline[k] = r.number(o["deadline"], here)
             if not deadline[k] > limit:
-                raise r.fail(here, f"must be > t_init ({limit!r}), got {deadline[k]!r}")
+                raise r.fail(
+                    here, f"must be > t_init ({number_text(limit)}), got {number_text(deadline[k])}"
+                )
         if "endurance" in o:
             endurance[k] = r.number(o["endurance"], join(path, "endurance"), gt=0.0)
         mission = o.get("mission", "roundtrip")
@@ -269,18 +302,6 @@ def _fleet(r: Reader, value: Any, grid: Grid) -> Fleet:
     )
 
 
-def _check_free_endpoints(r: Reader, scenario: Scenario) -> None:
-    fleet = scenario.fleet
-    if len(fleet) == 0 or scenario.obstacles.is_empty():
-        return
-    mask = scenario.obstacle_mask
-    for key, cells in (("hub", fleet.hub), ("delivery", fleet.delivery)):
-        blocked = mask[cells[:, 0], cells[:, 1], cells[:, 2]]
-        if blocked.any():
-            k = int(np.flatnonzero(blocked)[0])
-            raise r.fail(f"uavs[{k}].{key}", f"{cells[k].tolist()} is inside an obstacle")
-
-
 def scenario_to_json(scenario: Scenario) -> dict[str, Any]:
     """The scenario as ``dtapp-scenario/1`` JSON data (defaults written out, keys in order)."""
     grid: dict[str, Any] = {
@@ -290,7 +311,7 @@ def scenario_to_json(scenario: Scenario) -> dict[str, Any]:
     }
     if scenario.grid.geo is not None:
         geo = scenario.grid.geo
-        grid["geo"] = {"lat": geo.lat, "lng": geo.lng, "alt_m": geo.alt_m}
+        grid["geo"] = {"lat": geo.lat, "lng": geo.lng, "alt_m": geo.alt_m, **geo.extensions}
     grid.update(scenario.grid.extensions)
     out: dict[str, Any] = {"format": SCENARIO_FORMAT, "name": scenario.name, "grid": grid}
     if scenario.time_origin is not None:
@@ -361,9 +382,8 @@ def parse_solution(data: Any) -> Solution:
     mean (adjacency, durations, grid bounds, ids) is left to the validator.
     """
     r = Reader(SolutionError)
+    _check_format(r, data, SOLUTION_FORMAT)
     top = r.obj(data, ROOT, required=("format", "status", "paths"), optional=_SOLUTION_KEYS)
-    if top["format"] != SOLUTION_FORMAT:
-        raise r.fail("format", f"must be {SOLUTION_FORMAT!r}, got {describe(top['format'])}")
     status = top["status"]
     if status not in STATUSES:
         raise r.fail("status", f"must be one of {list(STATUSES)}, got {describe(status)}")
@@ -375,13 +395,9 @@ def parse_solution(data: Any) -> Solution:
         r.string(v, join("rejected", k))
         for k, v in enumerate(r.lst(top.get("rejected", []), "rejected"))
     )
-    reasons_obj = top.get("reasons", {})
-    if not isinstance(reasons_obj, dict):
-        raise r.fail("reasons", f"must be an object, got {describe(reasons_obj)}")
+    reasons_obj = r.mapping(top.get("reasons", {}), "reasons")
     reasons = {k: r.string(v, join("reasons", k)) for k, v in reasons_obj.items()}
-    stats = top.get("stats", {})
-    if not isinstance(stats, dict):
-        raise r.fail("stats", f"must be an object, got {describe(stats)}")
+    stats = r.mapping(top.get("stats", {}), "stats")
     if "conflicts" in stats:
         r.integer(stats["conflicts"], "stats.conflicts", ge=0)
     if "flowtime" in stats:
@@ -409,7 +425,7 @@ def _path(r: Reader, value: Any, path: str) -> UavPath:
             r.lst(row, here, 4)
         x, y, z, t = row
         for axis, v in enumerate((x, y, z)):
-            if isinstance(v, bool) or not isinstance(v, int):
+            if isinstance(v, bool) or not isinstance(v, int) or abs(v) >= INT_LIMIT:
                 r.integer(v, join(here, axis))
             cells[k, axis] = v
         times[k] = r.number(t, join(here, 3))

@@ -64,6 +64,8 @@ def loads(text: str) -> Any:
         raise JsonSyntaxError(f"{where}: not valid JSON: {err.msg}") from None
     except RecursionError:
         raise JsonSyntaxError("line 1 column 1: not valid JSON: nested too deeply") from None
+    except ValueError as err:  # e.g. an integer literal beyond Python's digit limit
+        raise JsonSyntaxError(f"line 1 column 1: not valid JSON: {err}") from None
 
 
 def _is_scalar(value: Any) -> bool:

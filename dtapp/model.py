@@ -35,6 +35,7 @@ class GeoOrigin:
     lat: float
     lng: float
     alt_m: float
+    extensions: Extensions = field(default_factory=dict, compare=False)
 
 
 @dataclass(frozen=True)
@@ -97,6 +98,25 @@ class VoxelSet:
             )
             parts.append(((xs * ny + ys) * nz + zs).ravel())
         return np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
+
+    def contains(self, cells: NDArray[np.int64], shape: tuple[int, int, int]) -> NDArray[np.bool_]:
+        """Whether each of the ``(n, 3)`` cells (inside the grid) is in this set.
+
+        Works box by box, so a huge box costs nothing more than a small one.
+        """
+        cells = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
+        inside = np.zeros(len(cells), np.bool_)
+        for box in self.boxes:
+            inside |= np.all((cells >= box[:3]) & (cells < box[3:]), axis=1)
+        if len(self.voxels):
+            _, ny, nz = shape
+            members = np.unique(
+                (self.voxels[:, 0] * ny + self.voxels[:, 1]) * nz + self.voxels[:, 2]
+            )
+            flat = (cells[:, 0] * ny + cells[:, 1]) * nz + cells[:, 2]
+            pos = np.minimum(np.searchsorted(members, flat), len(members) - 1)
+            inside |= members[pos] == flat
+        return inside
 
     def is_empty(self) -> bool:
         return len(self.voxels) == 0 and len(self.boxes) == 0
@@ -174,11 +194,6 @@ class Scenario:
     def obstacle_mask(self) -> NDArray[np.bool_]:
         """Boolean ``grid.shape`` occupancy of static obstacles."""
         return self.obstacles.mask(self.grid.shape)
-
-    @cached_property
-    def nfz_flat_indices(self) -> tuple[NDArray[np.int64], ...]:
-        """Per NFZ, the sorted flat indices of its voxels."""
-        return tuple(z.region.flat_indices(self.grid.shape) for z in self.no_fly_zones)
 
 
 @dataclass(frozen=True, eq=False)

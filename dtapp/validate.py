@@ -240,7 +240,7 @@ def _path_violations(scenario: Scenario, row: int, path: UavPath) -> list[Violat
         k = _first(far)
         flag("motion", f"rows {k} and {k + 1} are not 26-adjacent ({int(far.sum())} such moves)", k)
     wait = cheb == 0
-    backwards = wait & (dt < -TIME_TOL)
+    backwards = wait & (dt < 0.0)
     if backwards.any():
         k = _first(backwards)
         flag("motion", f"time goes backwards between rows {k} and {k + 1}", k)
@@ -251,7 +251,8 @@ def _path_violations(scenario: Scenario, row: int, path: UavPath) -> list[Violat
         k = _first(wrong)
         flag(
             "motion",
-            f"move {k}->{k + 1} takes {dt[k]!r} s, not {expected[k]!r} s at the UAV's speed"
+            f"move {k}->{k + 1} takes {float(dt[k])!r} s, not {float(expected[k])!r} s at the"
+            " UAV's speed"
             f" ({int(wrong.sum())} such moves)",
             k,
         )
@@ -264,7 +265,8 @@ def _path_violations(scenario: Scenario, row: int, path: UavPath) -> list[Violat
         what = "delivery" if outbound else "hub"
         flag("roundtrip", f"ends at {cells[-1].tolist()}, not at the {what} {end.tolist()}", n - 1)
     if times[0] < fleet.t_init[row] - TIME_TOL:
-        flag("roundtrip", f"takes off at {times[0]!r}, before t_init {fleet.t_init[row]!r}", 0)
+        t_init = float(fleet.t_init[row])
+        flag("roundtrip", f"takes off at {float(times[0])!r}, before t_init {t_init!r}", 0)
 
     # delivery (rule 2)
     at_delivery = np.all(cells == delivery, axis=1)
@@ -272,30 +274,27 @@ def _path_violations(scenario: Scenario, row: int, path: UavPath) -> list[Violat
         flag("delivery", f"never reaches the delivery {delivery.tolist()}")
     else:
         tau = _first(at_delivery)
+        arrival = float(times[tau])
         if not outbound:
             leave = tau
             while leave + 1 < n and at_delivery[leave + 1]:
                 leave += 1
-            stay = times[leave] - times[tau]
-            if stay < fleet.wait[row] - TIME_TOL:
+            stay, wait_s = float(times[leave]) - arrival, float(fleet.wait[row])
+            if stay < wait_s - TIME_TOL:
                 flag(
                     "delivery",
-                    f"stays {stay!r} s at the delivery, less than wait {fleet.wait[row]!r} s",
+                    f"stays {stay!r} s at the delivery, less than wait {wait_s!r} s",
                     tau,
                 )
-        deadline = fleet.deadline[row]
-        if not np.isnan(deadline) and times[tau] > deadline + TIME_TOL:
+        deadline = float(fleet.deadline[row])
+        if not np.isnan(deadline) and arrival > deadline + TIME_TOL:
             flag(
-                "delivery",
-                f"reaches the delivery at {times[tau]!r}, after the deadline {deadline!r}",
-                tau,
+                "delivery", f"reaches the delivery at {arrival!r}, after deadline {deadline!r}", tau
             )
-    endurance = fleet.endurance[row]
-    airborne = times[-1] - times[0]
+    endurance = float(fleet.endurance[row])
+    airborne = float(times[-1] - times[0])
     if not np.isnan(endurance) and airborne > endurance + TIME_TOL:
-        flag(
-            "delivery", f"airborne {airborne!r} s, longer than the endurance {endurance!r} s", n - 1
-        )
+        flag("delivery", f"airborne {airborne!r} s, longer than endurance {endurance!r} s", n - 1)
 
     if not inside.all():
         return out  # cells outside the grid cannot be looked up for rules 3 and 4
@@ -336,16 +335,25 @@ def occupancy_intervals(
     """FORMATS.md rule 4: which voxel the UAV's centre is in, and when (cells, starts, ends).
 
     A move from ``v_k`` to ``v_{k+1}`` occupies ``v_k`` on ``[t_k, t_mid)`` and ``v_{k+1}`` on
-    ``[t_mid, t_{k+1}]``; a wait occupies ``v_k`` on ``[t_k, t_{k+1}]``.
+    ``[t_mid, t_{k+1}]``; a wait occupies ``v_k`` on ``[t_k, t_{k+1}]``. Consecutive pieces in
+    the same voxel are one stay, so splitting a hover (or a pass) into many short rows cannot
+    slip an NFZ overlap under the tolerance piece by piece.
     """
     cells, times = path.cells, path.times
     t0, t1 = times[:-1], times[1:]
+    n = len(t0)
     mid = np.where(move, 0.5 * (t0 + t1), t1)
-    arrive = np.flatnonzero(move)
-    occ_cells = np.concatenate([cells[:-1], cells[1:][arrive]])
-    starts = np.concatenate([t0, mid[arrive]])
-    ends = np.concatenate([mid, t1[arrive]])
-    return occ_cells, starts, ends
+    # pieces in time order: segment k's piece in v_k, then (moves only) its piece in v_{k+1}
+    piece_cells = np.stack([cells[:-1], cells[1:]], axis=1).reshape(2 * n, 3)
+    piece_start = np.stack([t0, mid], axis=1).reshape(2 * n)
+    piece_end = np.stack([mid, t1], axis=1).reshape(2 * n)
+    keep = np.stack([np.ones(n, np.bool_), move], axis=1).reshape(2 * n)
+    piece_cells, piece_start, piece_end = piece_cells[keep], piece_start[keep], piece_end[keep]
+    new_stay = np.ones(len(piece_cells), np.bool_)
+    new_stay[1:] = np.any(piece_cells[1:] != piece_cells[:-1], axis=1)
+    first = np.flatnonzero(new_stay)
+    last = np.append(first[1:] - 1, len(piece_cells) - 1)
+    return piece_cells[first], piece_start[first], piece_end[last]
 
 
 def _nfz_violations(
@@ -356,13 +364,9 @@ def _nfz_violations(
     fleet, grid = scenario.fleet, scenario.grid
     cells, starts, ends = occupancy_intervals(path, move)
     exempt = np.all(cells == fleet.hub[row], axis=1) | np.all(cells == fleet.delivery[row], axis=1)
-    flat = grid.flat_index(cells)
     out = []
-    for zone, members in zip(scenario.no_fly_zones, scenario.nfz_flat_indices, strict=True):
-        if len(members) == 0:
-            continue
-        pos = np.minimum(np.searchsorted(members, flat), len(members) - 1)
-        inside = (members[pos] == flat) & ~exempt
+    for zone in scenario.no_fly_zones:
+        inside = zone.region.contains(cells, grid.shape) & ~exempt
         overlap = np.minimum(ends, zone.t_end) - np.maximum(starts, zone.t_start)
         bad = inside & (overlap > NFZ_OVERLAP_TOL)
         if bad.any():
@@ -421,6 +425,8 @@ def _claim_violations(
         out.append(_claim("status 'partial' but every UAV has a path"))
     if status == "failed" and n_conflicts == 0:
         out.append(_claim("status 'failed' but the plan has no conflicts left"))
+    if status == "failed" and "conflicts" not in solution.stats:
+        out.append(_claim("status 'failed' must state stats.conflicts"))
     stats = solution.stats
     if "conflicts" in stats and stats["conflicts"] != n_conflicts:
         out.append(_claim(f"stats.conflicts is {stats['conflicts']}, the plan has {n_conflicts}"))

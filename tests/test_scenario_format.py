@@ -62,7 +62,9 @@ def test_model_columns() -> None:
     assert s.fleet.hub.tolist() == [[1, 1, 0], [2, 2, 0]]
     assert s.obstacle_mask.sum() == 1 + 2 * 2 * 2
     assert s.obstacle_mask[4, 4, 0] and s.obstacle_mask[9, 9, 1]
-    assert len(s.nfz_flat_indices[0]) == 27
+    assert s.no_fly_zones[0].region.contains(
+        np.array([[3, 3, 1], [5, 5, 3], [6, 5, 3]]), s.grid.shape
+    ).tolist() == [True, True, False]
 
 
 @pytest.mark.parametrize(
@@ -234,3 +236,73 @@ def test_save_is_atomic_and_leaves_no_temp_files(tmp_path: Path) -> None:
     save_scenario(s, out)
     assert [p.name for p in tmp_path.iterdir()] == ["scenario.json"]
     assert json.loads(out.read_text())["format"] == "dtapp-scenario/1"
+
+
+@pytest.mark.parametrize(
+    ("text", "prefix"),
+    [
+        (
+            '"t_init": ' + "1" + "0" * 400,
+            "uavs[0].t_init: must be a finite number, got an integer of 401 digits",
+        ),
+        ('"t_init": ' + "1" + "0" * 5000, "line 1 column 1: not valid JSON"),
+    ],
+)
+def test_huge_numbers_are_errors_not_crashes(text: str, prefix: str, tmp_path: Path) -> None:
+    raw = json.dumps(b.scenario()).replace('"t_init": 1.0', text)
+    (tmp_path / "s.json").write_text(raw)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(tmp_path / "s.json")
+    assert str(err.value).startswith(f"{tmp_path / 's.json'}: {prefix}"), str(err.value)
+
+
+def test_first_offending_value_is_named_in_document_order() -> None:
+    data = b.scenario([b.uav(hub=(4, 4, 0)), b.uav("u1", hub=(2, 2, 0), speed=-1)])
+    data["obstacles"] = {"voxels": [[4, 4, 0]]}
+    with pytest.raises(ScenarioError, match=r"^uavs\[0\]\.hub: \[4, 4, 0\] is inside an obstacle"):
+        parse_scenario(data)
+    data = b.scenario([b.uav(delivery=(4, 4, 0)), b.uav("u1", hub=(4, 4, 0))])
+    data["obstacles"] = {"voxels": [[4, 4, 0]]}
+    with pytest.raises(ScenarioError, match=r"^uavs\[0\]\.delivery"):
+        parse_scenario(data)
+
+
+def test_format_is_judged_first() -> None:
+    with pytest.raises(ScenarioError, match=r"^format: must be 'dtapp-scenario/1'"):
+        parse_scenario({"format": "dtapp-solution/1", "status": "solved", "paths": []})
+
+
+def test_geo_extensions_are_kept() -> None:
+    data = b.scenario()
+    data["grid"]["geo"] = {"lat": 52.0, "lng": 4.36, "alt_m": 0.0, "x-datum": "NAP"}
+    assert scenario_to_json(parse_scenario(data))["grid"]["geo"]["x-datum"] == "NAP"
+
+
+@pytest.mark.parametrize(
+    ("stamp", "ok"),
+    [
+        ("2026-01-01T10:00:00Z", True),
+        ("2026-01-01t10:00:00.125z", True),
+        ("2026-06-30T23:59:60Z", True),
+        ("2026-01-01T10:00:00+00:00", True),
+        ("2026-01-01T10:00:00+02:00", False),
+        ("20260101T100000Z", False),
+        ("2026-01-01T10Z", False),
+        ("2026-W01-1T00:00:00Z", False),
+        ("2026-02-30T00:00:00Z", False),
+        ("2026-01-01 10:00:00Z", False),
+    ],
+)
+def test_time_origin_is_rfc3339_utc(stamp: str, ok: bool) -> None:
+    data = b.scenario(time_origin=stamp)
+    if ok:
+        assert parse_scenario(data).time_origin == stamp
+    else:
+        with pytest.raises(ScenarioError, match=r"^time_origin: must be an RFC 3339"):
+            parse_scenario(data)
+
+
+def test_bounds_are_shown_exactly() -> None:
+    data = mutate(lambda d: d["no_fly_zones"][0].update(t_start=100.0000001, t_end=100.0))
+    with pytest.raises(ScenarioError, match=r"t_end: must be >= 100.0000001, got 100$"):
+        parse_scenario(data)

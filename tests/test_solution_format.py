@@ -68,3 +68,18 @@ def test_content_problems_are_not_form_errors() -> None:
     rows = [[100, -3, 0, 5.0], [0, 0, 0, 1.0]]
     sol = parse_solution(b.solution([b.path("ghost", rows), b.path("ghost", [])]))
     assert [p.uav for p in sol.paths] == ["ghost", "ghost"]
+
+
+def test_out_of_range_coordinates_and_duplicate_stats_keys() -> None:
+    data = b.solution([b.path("u0", [[2**63, 0, 0, 1.0]])])
+    with pytest.raises(
+        SolutionError, match=r"^paths\[0\]\.waypoints\[0\]\[0\]: must be an integer of"
+    ):
+        parse_solution(data)
+    from dtapp.jsontext import loads
+
+    text = '{"format": "dtapp-solution/1", "status": "solved", "paths": [], '
+    with pytest.raises(SolutionError, match=r"^stats\.conflicts: key given more than once"):
+        parse_solution(loads(text + '"stats": {"conflicts": 3, "conflicts": 0}}'))
+    with pytest.raises(SolutionError, match=r"^reasons\.u1: key given more than once"):
+        parse_solution(loads(text + '"reasons": {"u1": "a", "u1": "b"}}'))

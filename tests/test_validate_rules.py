@@ -399,3 +399,49 @@ def test_flowtime_matches_the_definition() -> None:
     one_way = (math.sqrt(3) - math.sqrt(2)) * 1 + (math.sqrt(2) - 1) * 2 + 3
     assert report.lower_bound == pytest.approx(2 * one_way / 2.0 + 2.0)
     assert report.flowtime == pytest.approx(report.lower_bound)
+
+
+# ----------------------------------------------------------------- review findings
+
+
+def test_nfz_hover_split_into_many_rows_is_one_stay() -> None:
+    s, sol = one_uav()
+    rows = sol["paths"][0]["waypoints"]
+    # rows[2] is [3,1,0] at t = 3; hover there 1e-4 s as 200 rows of 5e-7 s
+    hover = [[3, 1, 0, 3.0 + 5e-7 * k] for k in range(1, 201)]
+    rows[3:3] = hover
+    _shift(rows, 3 + len(hover), 1e-4)
+    assert check(s, sol).valid
+    s["no_fly_zones"] = _nfz(3.0000001, 3.0000999)
+    assert rules(check(s, sol)) == {"nfz"}
+
+
+def test_nfz_overlap_across_arrival_and_departure_halves_adds_up() -> None:
+    s, sol = one_uav()
+    # [3,1,0] is occupied on [2.5, 3] (arrival half) and [3, 3.5) (departure half)
+    s["no_fly_zones"] = _nfz(3.0 - 0.8e-6, 3.0 + 0.8e-6)
+    assert rules(check(s, sol)) == {"nfz"}
+
+
+def test_wait_may_not_go_back_in_time_at_all() -> None:
+    s, sol = one_uav()
+    rows = sol["paths"][0]["waypoints"]
+    rows.insert(5, [5, 1, 0, rows[4][3] - 5e-7])
+    assert rules(check(s, sol)) == {"motion"}
+
+
+def test_failed_status_must_state_its_conflict_count() -> None:
+    s2, sol2 = _pair(((1, 5, 1), (9, 5, 1), 1.0, 1.0, 0.5), ((9, 5, 1), (1, 5, 1), 1.0, 2.0, 1.5))
+    sol2["status"] = "failed"
+    assert rules(check(s2, sol2)) == {"separation", "claims"}
+
+
+def test_huge_nfz_box_is_checked_without_listing_its_voxels() -> None:
+    s, sol = one_uav()
+    s["grid"]["shape"] = [500, 500, 100]
+    s["no_fly_zones"] = [
+        {"id": "all", "boxes": [[0, 0, 0, 500, 500, 100]], "t_start": 0.0, "t_end": 1.0}
+    ]
+    assert check(s, sol).valid  # closes as the UAV takes off; hub exempt anyway
+    s["no_fly_zones"][0]["t_end"] = 2.0
+    assert rules(check(s, sol)) == {"nfz"}
