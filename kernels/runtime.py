@@ -41,9 +41,11 @@ def taichi() -> Any:
     with _lock:
         if _ti is None:
             os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
-            with contextlib.redirect_stdout(io.StringIO()):
-                import taichi as ti
+            # Imported outside the redirect: Taichi takes a redirected stdout at import time
+            # for a graphical shell and logs that it wraps it.
+            import taichi as ti
 
+            with contextlib.redirect_stdout(io.StringIO()):
                 cache = _cache_dir()
                 cache.mkdir(parents=True, exist_ok=True)
                 ti.init(

@@ -43,6 +43,7 @@ def test_validate_valid_plan(files: tuple[Path, Path]) -> None:
     r = dtapp("validate", str(files[0]), str(files[1]))
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith("valid: 1/1 UAVs planned, 0 conflicting pairs")
+    assert r.stderr == ""  # Taichi's banners and logs stay silent
 
 
 def test_validate_json_stdout_is_pure_json(files: tuple[Path, Path]) -> None:
