@@ -20,6 +20,7 @@ from dtapp.registry import Registry
 BUILTIN_PLUGINS: tuple[str, ...] = (
     "dtapp.plugins.conflict_checkers",
     "dtapp.plugins.generators",
+    "dtapp.plugins.pruning",
 )
 
 KINDS: dict[str, str] = {
