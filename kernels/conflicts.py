@@ -21,14 +21,14 @@ import functools
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Annotated, Any, get_args, get_origin
+from typing import Annotated, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp.kernels.runtime import taichi
+from dtapp.kernels.runtime import compile_kernel, taichi
 
-# Kernel parameters are annotated with these for mypy; _compile turns them into Taichi types.
+# Kernel parameters are annotated with these for mypy; compile_kernel turns them into Taichi types.
 F64_1 = Annotated[NDArray[np.float64], "f64", 1]
 F64_2 = Annotated[NDArray[np.float64], "f64", 2]
 I32_1 = Annotated[NDArray[np.int32], "i32", 1]
@@ -267,29 +267,6 @@ def find_conflicts_reference(
 # --------------------------------------------------------------------------------------------
 
 
-def _compile(ti: Any, fn: Callable[..., Any], kind: str) -> Any:
-    """``ti.kernel`` / ``ti.func`` over ``fn``, its annotations rewritten into Taichi types.
-
-    The source keeps plain, mypy-checkable annotations: ``Annotated[NDArray, dtype, ndim]``
-    becomes an ndarray argument, ``int`` ``i32``, ``float`` ``f64``; anything else (``Any``,
-    used for vectors in ``ti.func``) is dropped, which Taichi reads as a template argument.
-    """
-    taichi_annotations: dict[str, Any] = {}
-    for name, ann in fn.__annotations__.items():
-        if get_origin(ann) is Annotated:
-            _, dtype, ndim = get_args(ann)
-            taichi_annotations[name] = ti.types.ndarray(dtype=getattr(ti, dtype), ndim=ndim)
-        elif ann is int:
-            taichi_annotations[name] = ti.i32
-        elif ann is float:
-            taichi_annotations[name] = ti.f64
-        elif name == "return" and ann is None:
-            # ``-> None`` in the source: an empty tuple of return types to Taichi.
-            taichi_annotations[name] = ()
-    fn.__annotations__ = taichi_annotations
-    return ti.kernel(fn) if kind == "kernel" else ti.func(fn)
-
-
 @dataclass(frozen=True)
 class _Kernels:
     cells: Any
@@ -350,9 +327,9 @@ def _kernels() -> _Kernels:
                 when = lo + se
         return ti.Vector([hit, when])
 
-    slot_f = _compile(ti, slot_of, "func")
-    cell_f = _compile(ti, cell_of, "func")
-    cpa_f = _compile(ti, cpa, "func")
+    slot_f = compile_kernel(slot_of, "func")
+    cell_f = compile_kernel(cell_of, "func")
+    cpa_f = compile_kernel(cpa, "func")
 
     def cells(
         uav: I32_1,
@@ -516,11 +493,11 @@ def _kernels() -> _Kernels:
                                         out_t[k] = res[1]
 
     return _Kernels(
-        cells=_compile(ti, cells, "kernel"),
-        count_slots=_compile(ti, count_slots, "kernel"),
-        scatter=_compile(ti, scatter, "kernel"),
-        pairs=_compile(ti, pairs, "kernel"),
-        query=_compile(ti, query, "kernel"),
+        cells=compile_kernel(cells, "kernel"),
+        count_slots=compile_kernel(count_slots, "kernel"),
+        scatter=compile_kernel(scatter, "kernel"),
+        pairs=compile_kernel(pairs, "kernel"),
+        query=compile_kernel(query, "kernel"),
     )
 
 

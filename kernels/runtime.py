@@ -17,9 +17,10 @@ import contextlib
 import io
 import os
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import Annotated, Any, get_args, get_origin
 
 _lock = threading.Lock()
 _ti: ModuleType | None = None
@@ -64,3 +65,41 @@ def taichi() -> Any:
 def is_initialised() -> bool:
     """Whether Taichi has been initialised in this process (tests check imports stay lazy)."""
     return _ti is not None
+
+
+def compile_kernel(fn: Callable[..., Any], kind: str) -> Any:
+    """``ti.kernel`` (``kind="kernel"``) or ``ti.func`` (``"func"``) over ``fn``, its
+    annotations rewritten into Taichi types (initialises Taichi if needed).
+
+    The source keeps plain, mypy-checkable annotations: ``Annotated[NDArray, dtype, ndim]``
+    becomes an ndarray argument, ``Annotated[int, dtype]`` / ``Annotated[float, dtype]`` a
+    scalar of that Taichi dtype (e.g. ``"i64"``), ``int`` ``i32``, ``float`` ``f64``; anything
+    else (``Any``, used for vectors in ``ti.func``) is dropped, which Taichi reads as a
+    template argument. Call it inside a ``functools.cache`` factory, never at import time.
+    """
+    if kind not in ("kernel", "func"):
+        raise ValueError(f"kind must be 'kernel' or 'func', got {kind!r}")
+    ti = taichi()
+    taichi_annotations: dict[str, Any] = {}
+    for name, ann in fn.__annotations__.items():
+        if isinstance(ann, str):
+            raise TypeError(
+                f"{fn.__qualname__}: annotation of {name!r} is a string; kernel modules must not"
+                " use 'from __future__ import annotations'"
+            )
+        if get_origin(ann) is Annotated:
+            args = get_args(ann)
+            if len(args) == 2:
+                taichi_annotations[name] = getattr(ti, args[1])
+            else:
+                _, dtype, ndim = args
+                taichi_annotations[name] = ti.types.ndarray(dtype=getattr(ti, dtype), ndim=ndim)
+        elif ann is int:
+            taichi_annotations[name] = ti.i32
+        elif ann is float:
+            taichi_annotations[name] = ti.f64
+        elif name == "return" and ann is None:
+            # ``-> None`` in the source: an empty tuple of return types to Taichi.
+            taichi_annotations[name] = ()
+    fn.__annotations__ = taichi_annotations
+    return ti.kernel(fn) if kind == "kernel" else ti.func(fn)

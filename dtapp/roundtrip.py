@@ -1,0 +1,168 @@
+"""A UAV's whole mission from its legs: take-off, outbound, handover wait, return (Alg. 3's
+``PlanRoundTrip``).
+
+The take-off time is chosen here, not inside the leg search: the UAV waits on the ground
+(not airborne, so free of NFZs and of endurance) and takes off at the first of a few
+candidate times for which both legs meet the deadline and the endurance: ``t_init``, then
+each instant an NFZ closes after it. Each leg search then starts airborne at a known time,
+which keeps the safe-interval dominance exact (an earlier arrival always dominates).
+Outbound missions have one leg and end on arrival.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dtapp.intervals import safe_intervals
+from dtapp.kernels.occupancy import SoftObstacles
+from dtapp.legs import LegRequest, LegResult, SearchOptions, SearchSpace, heuristic_time
+from dtapp.model import Scenario, UavPath
+
+LegPlanner = Callable[
+    [SearchSpace, LegRequest, SearchOptions, SoftObstacles | None, int], LegResult
+]
+"""``(space, request, options, soft obstacles, the UAV's own row) -> LegResult``."""
+
+
+def search_space(scenario: Scenario) -> SearchSpace:
+    """The static search data of a scenario (free voxels, safe flight intervals)."""
+    return SearchSpace(
+        free=~scenario.obstacle_mask,
+        intervals=safe_intervals(scenario),
+        voxel_size=scenario.grid.voxel_size,
+        corner_cutting=scenario.grid.corner_cutting,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class RoundtripResult:
+    """A planned path, or the reason there is none; search counters over all tries."""
+
+    path: UavPath | None
+    reason: str
+    expanded: int
+    legs_planned: int
+    conflicts: int = 0
+    """Soft conflicts of the path (sum over its legs, see :mod:`dtapp.sfipp_reference`)."""
+
+
+def takeoff_candidates(scenario: Scenario, t_init: float) -> list[float]:
+    """``t_init``, then every NFZ closing time after it, in order."""
+    later = sorted({z.t_end for z in scenario.no_fly_zones if z.t_end > t_init})
+    return [t_init, *later]
+
+
+def plan_roundtrip(
+    scenario: Scenario,
+    space: SearchSpace,
+    row: int,
+    options: SearchOptions,
+    leg_planner: LegPlanner,
+    soft: SoftObstacles | None = None,
+) -> RoundtripResult:
+    """Plan UAV ``row``'s mission against ``soft`` (the other UAVs' paths, never its own).
+
+    The path passes every rule of FORMATS.md for this UAV alone; conflicts with the soft
+    obstacles are minimised first, then the arrival time (per leg)."""
+    fleet = scenario.fleet
+    hub = _cell(fleet.hub[row])
+    delivery = _cell(fleet.delivery[row])
+    speed = float(fleet.speed[row])
+    wait = float(fleet.wait[row])
+    outbound = bool(fleet.outbound[row])
+    deadline = _limit(fleet.deadline[row])
+    endurance = _limit(fleet.endurance[row])
+    vs = space.voxel_size
+    h_out = heuristic_time(np.array(hub), np.array(delivery), "octile", vs, speed)
+    h_back = 0.0 if outbound else h_out
+    tail = 0.0 if outbound else wait + h_back
+    radius = float(fleet.radius[row])
+    expanded = legs = 0
+    reason = "no take-off time was tried"
+    for t0 in takeoff_candidates(scenario, float(fleet.t_init[row])):
+        if t0 + h_out > deadline:
+            reason = reason if legs else "no path can meet the deadline"
+            break
+        out = leg_planner(
+            space,
+            LegRequest(
+                start=hub,
+                goal=delivery,
+                depart=t0,
+                speed=speed,
+                exempt=(hub, delivery),
+                latest_arrival=deadline,
+                on_ground=True,
+                airborne_budget=endurance - tail,
+                radius=radius,
+                goal_wait=0.0 if outbound else wait,
+            ),
+            options,
+            soft,
+            row,
+        )
+        expanded += out.expanded
+        legs += 1
+        if not out.found:
+            reason = _reason(out, "outbound")
+            if out.status == "unreachable":
+                break
+            continue
+        if outbound:
+            return RoundtripResult(_path(fleet.ids[row], [out]), "", expanded, legs, out.conflicts)
+        back = leg_planner(
+            space,
+            LegRequest(
+                start=delivery,
+                goal=hub,
+                depart=out.arrival + wait,
+                speed=speed,
+                exempt=(hub, delivery),
+                latest_arrival_endurance=float(out.times[0]) + endurance,
+                radius=radius,
+            ),
+            options,
+            soft,
+            row,
+        )
+        expanded += back.expanded
+        legs += 1
+        if back.found:
+            path = _path(fleet.ids[row], [out, back])
+            return RoundtripResult(path, "", expanded, legs, out.conflicts + back.conflicts)
+        reason = _reason(back, "return")
+        if back.status == "unreachable":
+            break
+    return RoundtripResult(None, reason, expanded, legs)
+
+
+def _reason(leg: LegResult, which: str) -> str:
+    return {
+        "unreachable": f"the {which} leg's goal cannot be reached",
+        "deadline": "no path meets the deadline",
+        "endurance": "no path meets the endurance",
+    }.get(leg.status, leg.status)
+
+
+def _limit(value: float) -> float:
+    return math.inf if np.isnan(value) else float(value)
+
+
+def _cell(c: NDArray[np.int64]) -> tuple[int, int, int]:
+    return (int(c[0]), int(c[1]), int(c[2]))
+
+
+def _path(uav: str, legs: list[LegResult]) -> UavPath:
+    cells = [legs[0].cells]
+    times = [legs[0].times]
+    for leg in legs[1:]:
+        # the next leg starts where the last ended, after the handover wait
+        same = leg.times[0] == times[-1][-1]
+        cells.append(leg.cells[1:] if same else leg.cells)
+        times.append(leg.times[1:] if same else leg.times)
+    return UavPath(uav=uav, cells=np.concatenate(cells), times=np.concatenate(times))

@@ -1,0 +1,414 @@
+"""SFIPP-ST in pure Python: the readable specification of the compiled search (Sec. 4.2).
+
+Safe-interval A* over (voxel, safe flight interval) states, Algorithm 1 with FORMATS.md as
+the law where the paper's pseudo-code is loose:
+
+- **Occupancy by the midpoint rule.** A move of duration ``d`` departing ``v`` at ``td``
+  leaves ``v`` and enters ``v'`` at ``mid = 0.5 * (td + (td + d))``. It is allowed from a
+  node in safe interval ``I`` of ``v`` into safe interval ``I'`` of ``v'`` when
+  ``mid <= I.end`` and ``mid >= I'.start``, and ``v'`` stays open long enough for the
+  shortest move out of it (``I'.end >= td + d + d_min / 2``; the goal is exempt). The
+  paper's Algorithm 1 only asks the arrival time to lie in ``I'``.
+- **Waiting** happens inside ``v``'s own safe interval, by departing later. Each move is
+  tried at the earliest departure that fits ``I'`` (``td = max(g, I'.start - d / 2)``) and,
+  when that one conflicts with soft obstacles, also at the earliest later departure free of
+  them (within ``max_traffic_wait`` and the hard limits): the UAV hovers, or on the ground
+  at the start of an outbound leg waits before taking off, to let traffic pass. The paper's
+  separate wait action "to the next safe interval" of ``v`` would hover inside an active
+  NFZ (the interval gap *is* the NFZ) and is never taken.
+- **Soft conflicts** ``c``: a transition (the hover before a move, and the move) adds the
+  number of distinct other UAVs it comes closer to than ``r_i + r_j + safety_buffer``
+  (exact closest approach, :mod:`dtapp.kernels.occupancy`); reaching the goal of an
+  outbound leg adds those met during the handover wait. A hover is never split into
+  several transitions, so ``c`` does not depend on how waits are written as rows.
+- **Order**: OPEN pops the lowest ``(tier, c, f, -g, seq)`` — fewest conflicts first, as in
+  the paper, then ``f = g + h``, deeper nodes on ties, then insertion order (deterministic).
+  ``tier`` is 1 for the deferred expansions of the ``defer`` pruning policy (expanded only
+  when no tier-0 node is left), 0 otherwise.
+- **Dominance**: an arrival at ``g1`` dominates a later one at ``g2`` at the same (voxel,
+  interval) state when it has no more conflicts (by bucket ``min(c, 3)``) and hovering there
+  from ``g1`` to ``g2`` meets no soft obstacle: it could wait and do the same. So each node
+  carries ``free_until``, the first instant hovering at its voxel would conflict (``inf``
+  without traffic, at most ``max_traffic_wait`` ahead otherwise). A new node is dropped when
+  the best open node or one of the last four expanded nodes of its state and of a bucket no
+  higher dominates it; a popped node is skipped when an expanded one does. Without traffic
+  this is plain SIPP: each state is expanded once per bucket, at its earliest arrival.
+- **Ground delay**: from the ground at the start of an outbound leg, each first move is also
+  tried departing at the first eight instants at which nearby traffic clears the hub.
+- **Pruning** (Algorithm 2) comes as a table (:mod:`dtapp.pruning`); the goal is always kept.
+  ``fallback``: if no *free* neighbour is promising, all free neighbours are expanded.
+  ``defer``: the free, non-promising neighbours are expanded by a tier-1 entry.
+- **Limits**: a node whose ``g + h`` exceeds the deadline, or the endurance limit, is
+  pruned; FAILURE then names the limit that pruned. With ``on_ground`` the endurance limit
+  is the node's own take-off time plus ``airborne_budget``.
+- **Heuristic**: octile 26-connected distance over speed (exact in open air), or the
+  paper's straight-line distance.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+
+import numpy as np
+
+from dtapp.kernels.occupancy import (
+    PLAN_MARGIN,
+    SoftObstacles,
+    ball_exit,
+    hover_entry,
+    move_window,
+)
+from dtapp.legs import (
+    LegRequest,
+    LegResult,
+    LegStatus,
+    SearchOptions,
+    SearchSpace,
+    heuristic_time,
+    move_duration,
+)
+from dtapp.pruning import OFFSETS, sector_index
+
+Cell = tuple[int, int, int]
+BUCKETS = 4
+"""Conflict buckets of the dominance test: c = 0, 1, 2 and 3 or more."""
+CLOSED_LABELS = 4
+"""Expanded arrivals remembered per (state, bucket), round robin."""
+GROUND_CANDIDATES = 8
+"""Extra take-off times tried from the ground: the first instants traffic leaves the hub."""
+
+_EMPTY_CELLS = np.zeros((0, 3), np.int64)
+_EMPTY_TIMES = np.zeros(0, np.float64)
+
+
+class _Traffic:
+    """The soft-obstacle questions of one leg, answered exactly (slowly) with NumPy."""
+
+    def __init__(self, soft: SoftObstacles | None, self_row: int, radius: float, vs: float) -> None:
+        self.soft = soft if soft is not None and len(soft.uav) else None
+        self.self_row = self_row
+        self.radius = radius
+        self.vs = vs
+        if self.soft is not None:
+            others = float(self.soft.radius.max())
+            self.reach = others + radius + self.soft.safety_buffer + PLAN_MARGIN
+
+    def _segments(self, t_lo: float, t_hi: float, a: np.ndarray, b: np.ndarray) -> list[int]:
+        assert self.soft is not None
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        idx = self.soft.candidates(t_lo, t_hi, lo, hi, self.reach)
+        return [int(k) for k in idx if int(self.soft.uav[k]) != self.self_row]
+
+    def _rho(self, k: int) -> float:
+        assert self.soft is not None
+        other = float(self.soft.radius[int(self.soft.uav[k])])
+        return self.radius + other + self.soft.safety_buffer + PLAN_MARGIN
+
+    def _geometry(self, k: int) -> tuple[np.ndarray, np.ndarray, float, float]:
+        assert self.soft is not None
+        a, b = float(self.soft.t0[k]), float(self.soft.t1[k])
+        q0 = self.soft.p0[k]
+        u = (self.soft.p1[k] - q0) / (b - a)
+        return q0, u, a, b
+
+    def transition(
+        self, here: Cell, there: Cell, g: float, hover: bool, x: float, d: float
+    ) -> set[int]:
+        """UAVs met by hovering at ``here`` from ``g`` (if ``hover``) then moving at ``x``."""
+        if self.soft is None:
+            return set()
+        h = np.asarray(here, np.float64) * self.vs
+        h2 = np.asarray(there, np.float64) * self.vs
+        v = (h2 - h) / d
+        met: set[int] = set()
+        for k in self._segments(g if hover else x, x + d, h, h2):
+            q0, u, a, b = self._geometry(k)
+            rho = self._rho(k)
+            if hover and x > g and x > hover_entry(h, g, q0, u, a, b, rho):
+                met.add(int(self.soft.uav[k]))
+                continue
+            window = move_window(h, v, d, q0, u, a, b, rho)
+            if window is not None and window[0] < x < window[1]:
+                met.add(int(self.soft.uav[k]))
+        return met
+
+    def free_departure(
+        self, here: Cell, there: Cell, g: float, hover: bool, x: float, d: float, x_max: float
+    ) -> float:
+        """Earliest departure in ``[x, x_max]`` whose transition meets nobody, or ``inf``."""
+        assert self.soft is not None
+        h = np.asarray(here, np.float64) * self.vs
+        h2 = np.asarray(there, np.float64) * self.vs
+        v = (h2 - h) / d
+        windows: list[tuple[float, float]] = []
+        latest = x_max
+        for k in self._segments(g if hover else x, x_max + d, h, h2):
+            q0, u, a, b = self._geometry(k)
+            rho = self._rho(k)
+            if hover:
+                latest = min(latest, hover_entry(h, g, q0, u, a, b, rho))
+            window = move_window(h, v, d, q0, u, a, b, rho)
+            if window is not None:
+                windows.append(window)
+        windows.sort()
+        moved = True
+        while moved:
+            moved = False
+            for lo, hi in windows:
+                if lo < x < hi:
+                    x, moved = hi, True
+        return x if x <= latest else math.inf
+
+    def free_until(self, cell: Cell, g: float, horizon: float) -> float:
+        """Until when a hover at ``cell`` from ``g`` meets nobody (``g + horizon`` at most,
+        ``inf`` without traffic): the window in which an arrival at ``g`` dominates later ones."""
+        if self.soft is None:
+            return math.inf
+        p = np.asarray(cell, np.float64) * self.vs
+        until = g + horizon
+        for k in self._segments(g, until, p, p):
+            q0, u, a, b = self._geometry(k)
+            until = min(until, hover_entry(p, g, q0, u, a, b, self._rho(k)))
+        return until
+
+    def exits(self, cell: Cell, t_from: float, t_to: float) -> list[float]:
+        """Instants in ``(t_from, t_to]`` at which some traffic leaves ``cell``'s reach."""
+        if self.soft is None:
+            return []
+        p = np.asarray(cell, np.float64) * self.vs
+        out = set()
+        for k in self._segments(t_from, t_to, p, p):
+            q0, u, a, b = self._geometry(k)
+            t = ball_exit(p, q0, u, a, b, self._rho(k))
+            if t_from < t <= t_to:
+                out.add(t)
+        return sorted(out)
+
+    def goal_wait(self, goal: Cell, t: float, wait: float) -> set[int]:
+        """UAVs met while hovering at ``goal`` on ``[t, t + wait]``."""
+        if self.soft is None or wait <= 0.0:
+            return set()
+        p = np.asarray(goal, np.float64) * self.vs
+        met: set[int] = set()
+        for k in self._segments(t, t + wait, p, p):
+            q0, u, a, b = self._geometry(k)
+            if hover_entry(p, t, q0, u, a, b, self._rho(k)) < t + wait:
+                met.add(int(self.soft.uav[k]))
+        return met
+
+
+def plan_leg_reference(
+    space: SearchSpace,
+    request: LegRequest,
+    options: SearchOptions,
+    soft: SoftObstacles | None = None,
+    self_row: int = -1,
+) -> LegResult:
+    """Plan one leg; see the module docstring for the exact semantics."""
+    nx, ny, nz = space.shape
+    goal = np.asarray(request.goal, np.int64)
+    exempt = {tuple(int(c) for c in e) for e in request.exempt}
+    vs, speed = space.voxel_size, request.speed
+    durations = move_duration(OFFSETS, vs, speed)
+    d_min = vs / speed
+    sfi = space.intervals
+    keep, policy = options.pruning.keep, options.pruning.policy
+    traffic = _Traffic(soft, self_row, request.radius, vs)
+
+    def intervals(c: Cell) -> list[tuple[float, float]]:
+        if c in exempt:
+            return [(0.0, math.inf)]
+        f = (c[0] * ny + c[1]) * nz + c[2]
+        lo, hi = int(sfi.offsets[f]), int(sfi.offsets[f + 1])
+        return list(zip(sfi.starts[lo:hi].tolist(), sfi.ends[lo:hi].tolist(), strict=True))
+
+    def h(c: Cell) -> float:
+        return heuristic_time(np.asarray(c), goal, options.heuristic, vs, speed)
+
+    def passable(c: Cell, j: int) -> bool:
+        x, y, z = c
+        dx, dy, dz = (int(v) for v in OFFSETS[j])
+        tx, ty, tz = x + dx, y + dy, z + dz
+        if not (0 <= tx < nx and 0 <= ty < ny and 0 <= tz < nz) or not space.free[tx, ty, tz]:
+            return False
+        if space.corner_cutting:
+            return True
+        for a in (0, 1):
+            for b in (0, 1):
+                for cc in (0, 1):
+                    if not space.free[x + a * dx, y + b * dy, z + cc * dz]:
+                        return False
+        return True
+
+    start_cell: Cell = (int(request.start[0]), int(request.start[1]), int(request.start[2]))
+    goal_cell: Cell = (int(goal[0]), int(goal[1]), int(goal[2]))
+    takeoff0 = math.nan if request.on_ground else request.depart
+    # nodes, column-wise: cell, state, arrival g, conflicts c, take-off t0, departure from the
+    # parent, parent, end of the node's safe interval
+    cells: list[Cell] = [start_cell]
+    states: list[tuple[Cell, int]] = [(start_cell, 0)]
+    arrival, conflicts, takeoff = [request.depart], [0], [takeoff0]
+    departed, parent, interval_end = [request.depart], [-1], [math.inf]
+    horizon = options.max_traffic_wait
+    open_best: dict[tuple[tuple[Cell, int], int], tuple[float, float]] = {}
+    closed: dict[tuple[tuple[Cell, int], int], list[tuple[float, float]]] = {}
+    free_until: list[float] = [
+        math.inf if request.on_ground else traffic.free_until(start_cell, request.depart, horizon)
+    ]
+
+    def dominated(state: tuple[Cell, int], bucket: int, g: float, with_open: bool) -> bool:
+        """Whether a node of no more conflicts reached ``state`` no later and could have
+        hovered there, meeting nobody, until ``g``."""
+        for b in range(bucket + 1):
+            labels = list(closed.get((state, b), ()))
+            if with_open and (state, b) in open_best:
+                labels.append(open_best[(state, b)])
+            if any(g1 <= g <= until for g1, until in labels):
+                return True
+        return False
+
+    seq = 0
+    heap = [(0, 0, request.depart + h(start_cell), -request.depart, seq, 0)]
+    pruned_deadline = pruned_endurance = False
+    expanded = 0
+
+    def push(n: int, k: int, e: float, x: float, d: float, met: set[int], nxt: Cell) -> None:
+        nonlocal seq, pruned_deadline, pruned_endurance
+        g2 = x + d
+        t0 = takeoff[n] if not math.isnan(takeoff[n]) else x
+        if nxt == goal_cell:
+            met = met | traffic.goal_wait(goal_cell, g2, request.goal_wait)
+        c_new = conflicts[n] + len(met)
+        f2 = g2 + h(nxt)
+        if f2 > request.latest_arrival:
+            pruned_deadline = True
+            return
+        endurance = min(request.latest_arrival_endurance, t0 + request.airborne_budget)
+        if f2 > endurance:
+            pruned_endurance = True
+            return
+        state = (nxt, k)
+        bucket = min(c_new, BUCKETS - 1)
+        if dominated(state, bucket, g2, with_open=True):
+            return
+        until = traffic.free_until(nxt, g2, horizon)
+        if (state, bucket) not in open_best or g2 < open_best[(state, bucket)][0]:
+            open_best[(state, bucket)] = (g2, until)
+        free_until.append(until)
+        cells.append(nxt)
+        states.append(state)
+        arrival.append(g2)
+        conflicts.append(c_new)
+        takeoff.append(t0)
+        departed.append(x)
+        parent.append(n)
+        interval_end.append(e)
+        seq += 1
+        heapq.heappush(heap, (0, c_new, f2, -g2, seq, len(cells) - 1))
+
+    def relax(n: int, js: list[int]) -> None:
+        c, g, i_end = cells[n], arrival[n], interval_end[n]
+        hover = not math.isnan(takeoff[n])  # airborne at c (not waiting on the ground)
+        # from the ground, also try taking off as each nearby UAV clears the hub
+        ground_delays = [] if hover else traffic.exits(c, g, g + horizon)[:GROUND_CANDIDATES]
+        for j in js:
+            d = float(durations[j])
+            o = OFFSETS[j]
+            nxt = (c[0] + int(o[0]), c[1] + int(o[1]), c[2] + int(o[2]))
+            is_goal = nxt == goal_cell
+            for k, (s, e) in enumerate(intervals(nxt)):
+                x = _departure(max(g, s - 0.5 * d), d, s)
+                if 0.5 * (x + (x + d)) > i_end:
+                    continue  # cannot leave c before its interval closes
+                if not is_goal and e < x + d + 0.5 * d_min:
+                    continue  # no time to leave nxt again before it closes
+                x_max = min(i_end - 0.5 * d, x + horizon)
+                if not is_goal:
+                    x_max = min(x_max, e - d - 0.5 * d_min)
+                tries = [x] + [t for t in ground_delays if x < t <= x_max]
+                for x_try in tries:
+                    met = traffic.transition(c, nxt, g, hover, x_try, d)
+                    push(n, k, e, x_try, d, met, nxt)
+                    if not met:
+                        continue
+                    x_free = traffic.free_departure(c, nxt, g, hover, x_try, d, x_max)
+                    if x_free <= x_max and 0.5 * (x_free + (x_free + d)) <= i_end:
+                        push(n, k, e, x_free, d, set(), nxt)
+
+    while heap:
+        tier, c_n, _, _, _, n = heapq.heappop(heap)
+        c = cells[n]
+        if tier == 0:
+            bucket = min(c_n, BUCKETS - 1)
+            if dominated(states[n], bucket, arrival[n], with_open=False):
+                continue
+            done = closed.setdefault((states[n], bucket), [])
+            label = (arrival[n], free_until[n])
+            if len(done) < CLOSED_LABELS:
+                done.append(label)
+            else:
+                done[expanded % CLOSED_LABELS] = label
+            expanded += 1
+            if c == goal_cell:
+                rows = _backtrack(n, cells, arrival, departed, parent, request.on_ground)
+                return LegResult("found", *rows, expanded, seq + 1, c_n)
+            if expanded >= options.max_expansions:
+                break
+        valid = [j for j in range(26) if passable(c, j)]
+        sector = int(sector_index(goal - np.asarray(c)))
+        promising = [j for j in valid if keep[sector, j] or _is(c, j, goal_cell)]
+        if tier == 1:
+            relax(n, [j for j in valid if j not in promising])
+            continue
+        if policy == "fallback" and not promising:
+            promising = valid
+        relax(n, promising)
+        if policy == "defer" and len(promising) < len(valid):
+            seq += 1
+            heapq.heappush(heap, (1, c_n, arrival[n] + h(c), -arrival[n], seq, n))
+    status: LegStatus = (
+        "deadline" if pruned_deadline else "endurance" if pruned_endurance else "unreachable"
+    )
+    return LegResult(status, _EMPTY_CELLS, _EMPTY_TIMES, expanded, seq + 1)
+
+
+def _departure(x: float, d: float, s: float) -> float:
+    """``x``, nudged up by ulps until the move's midpoint is not before ``s``."""
+    while 0.5 * (x + (x + d)) < s:
+        x = math.nextafter(x, math.inf)
+    return x
+
+
+def _is(c: Cell, j: int, target: Cell) -> bool:
+    o = OFFSETS[j]
+    return (c[0] + int(o[0]), c[1] + int(o[1]), c[2] + int(o[2])) == target
+
+
+def _backtrack(
+    n: int,
+    cells: list[Cell],
+    arrival: list[float],
+    departed: list[float],
+    parent: list[int],
+    on_ground: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rows from the root to node ``n``, with a hover row wherever a departure waited.
+
+    On the ground at the start the path simply begins at the take-off time."""
+    chain = []
+    while n >= 0:
+        chain.append(n)
+        n = parent[n]
+    chain.reverse()
+    root = chain[0]
+    first = departed[chain[1]] if on_ground and len(chain) > 1 else arrival[root]
+    rows: list[tuple[Cell, float]] = [(cells[root], first)]
+    for p, m in itertools.pairwise(chain):
+        if departed[m] > rows[-1][1]:
+            rows.append((cells[p], departed[m]))
+        rows.append((cells[m], arrival[m]))
+    out_cells = np.array([r[0] for r in rows], dtype=np.int64).reshape(-1, 3)
+    out_times = np.array([r[1] for r in rows], dtype=np.float64)
+    return out_cells, out_times

@@ -1,0 +1,160 @@
+"""SFIPP-ST with soft obstacles (other UAVs' paths): waiting for traffic, conflict counts."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from dtapp import parse_scenario, validate
+from dtapp.kernels.occupancy import SoftObstacles
+from dtapp.legs import SearchOptions
+from dtapp.model import Scenario, Solution, UavPath
+from dtapp.plugins.pruning import directional, no_pruning
+from dtapp.roundtrip import plan_roundtrip, search_space
+from dtapp.segments import path_segments
+from dtapp.sfipp_reference import plan_leg_reference
+from tests import builders as b
+
+NONE = SearchOptions(no_pruning())
+
+
+def plan_in_order(s: Scenario, options: SearchOptions = NONE) -> tuple[list[UavPath], list[int]]:
+    """Prioritized planning in fleet order, each path a soft obstacle for the next."""
+    space = search_space(s)
+    soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
+    paths, counts = [], []
+    for row in range(len(s.fleet)):
+        result = plan_roundtrip(s, space, row, options, plan_leg_reference, soft)
+        assert result.path is not None, result.reason
+        soft.insert(row, path_segments(result.path, row, s.grid.voxel_size))
+        paths.append(result.path)
+        counts.append(result.conflicts)
+    return paths, counts
+
+
+def check_all(s: Scenario, paths: list[UavPath]) -> Any:
+    return validate(s, Solution(scenario=s.name, status="solved", paths=tuple(paths)))
+
+
+def test_crossing_traffic_is_waited_for_with_zero_conflicts() -> None:
+    # u0 flies west -> east along y = 5; u1 crosses south -> north over the same point at the
+    # same time, unless it waits
+    s = parse_scenario(
+        b.scenario(
+            [
+                b.uav(
+                    "u0",
+                    hub=(0, 5, 0),
+                    delivery=(10, 5, 0),
+                    t_init=1.0,
+                    radius=1.0,
+                    mission="outbound",
+                ),
+                b.uav(
+                    "u1",
+                    hub=(5, 0, 0),
+                    delivery=(5, 10, 0),
+                    t_init=1.0,
+                    radius=1.0,
+                    mission="outbound",
+                ),
+            ],
+            shape=(11, 11, 1),
+            safety_buffer=0.5,
+        )
+    )
+    paths, counts = plan_in_order(s)
+    assert counts == [0, 0]
+    assert check_all(s, paths).valid
+    assert paths[1].times[-1] > 1.0 + 10.0  # it let u0 pass first
+
+
+def test_shared_hub_with_equal_start_times_needs_ground_delay() -> None:
+    uavs = [
+        b.uav(f"u{k}", hub=(1, 1, 0), delivery=(8, 1 + 2 * k, 2), t_init=5.0, radius=0.5, wait=2.0)
+        for k in range(4)
+    ]
+    s = parse_scenario(b.scenario(uavs, shape=(10, 10, 4), safety_buffer=0.3))
+    paths, counts = plan_in_order(s)
+    assert counts == [0, 0, 0, 0]
+    report = check_all(s, paths)
+    assert report.valid, report.violations
+    takeoffs = sorted(float(p.times[0]) for p in paths)
+    assert takeoffs[0] == 5.0 and takeoffs[-1] > 5.0  # later ones waited on the ground
+
+
+def test_head_on_in_a_corridor_waits_for_the_other_to_clear() -> None:
+    obstacles = np.ones((12, 3, 1), dtype=bool)
+    obstacles[:, 1, 0] = False  # a one-voxel corridor along x
+    data = b.scenario(
+        [
+            b.uav(
+                "u0", hub=(0, 1, 0), delivery=(11, 1, 0), t_init=1.0, radius=0.4, mission="outbound"
+            ),
+            b.uav(
+                "u1", hub=(11, 1, 0), delivery=(0, 1, 0), t_init=1.0, radius=0.4, mission="outbound"
+            ),
+        ],
+        shape=(12, 3, 1),
+        obstacles={"voxels": np.argwhere(obstacles).tolist()},
+    )
+    s = parse_scenario(data)
+    paths, counts = plan_in_order(s)
+    assert counts == [0, 0]
+    assert check_all(s, paths).valid
+    assert paths[1].times[0] >= paths[0].times[-1]  # took off once u0 had landed
+
+
+def test_unavoidable_conflict_is_counted_and_the_path_still_returned() -> None:
+    # u0 hovers over u1's delivery for a long time; u1's deadline forbids waiting it out
+    u0 = b.uav("u0", hub=(5, 5, 0), delivery=(5, 5, 1), t_init=1.0, radius=1.0, wait=500.0)
+    u1 = b.uav(
+        "u1", hub=(0, 5, 1), delivery=(5, 5, 2), t_init=2.0, radius=1.0, wait=1.0, deadline=30.0
+    )
+    s = parse_scenario(b.scenario([u0, u1], shape=(11, 11, 4)))
+    paths, counts = plan_in_order(s)
+    assert counts[0] == 0 and counts[1] >= 1
+    report = check_all(s, paths)
+    assert report.rules_broken() == {"separation"}
+    assert [p[:2] for p in report.conflicting_pairs] == [("u0", "u1")]
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_zero_conflict_paths_really_are_clear(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    uavs = []
+    hubs = [(1, 1, 0), (10, 10, 0), (1, 10, 0)]
+    for k in range(8):
+        hub = hubs[k % 3]
+        delivery = (int(rng.integers(0, 12)), int(rng.integers(0, 12)), int(rng.integers(0, 4)))
+        if delivery == hub:
+            delivery = (6, 6, 2)
+        t_init, speed = float(rng.uniform(1, 15)), float(rng.uniform(0.8, 2.5))
+        free_flight = float(np.abs(np.subtract(hub, delivery)).max()) * 1.8 / speed
+        uavs.append(
+            b.uav(
+                f"u{k}",
+                hub=hub,
+                delivery=delivery,
+                t_init=t_init,
+                speed=speed,
+                radius=float(rng.uniform(0.3, 0.8)),
+                wait=float(rng.uniform(0, 4)),
+                deadline=t_init + 2.0 * free_flight + 10.0,
+            )
+        )
+    s = parse_scenario(b.scenario(uavs, shape=(12, 12, 4), safety_buffer=0.2))
+    # a short traffic horizon keeps the pure-Python reference quick
+    for options in (
+        SearchOptions(no_pruning(), max_traffic_wait=30.0),
+        SearchOptions(directional(), max_traffic_wait=30.0),
+    ):
+        paths, counts = plan_in_order(s, options)
+        report = check_all(s, paths)
+        assert report.rules_broken() <= {"separation"}, (seed, report.violations)
+        clear = {s.fleet.ids[i] for i, c in enumerate(counts) if c == 0}
+        for a, c, _ in report.conflicting_pairs:
+            later = max(s.fleet.index[a], s.fleet.index[c])
+            assert s.fleet.ids[later] not in clear, (seed, a, c)
