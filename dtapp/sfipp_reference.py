@@ -56,6 +56,7 @@ import numpy as np
 from dtapp.kernels.occupancy import (
     PLAN_MARGIN,
     SoftObstacles,
+    Vec,
     ball_exit,
     hover_entry,
     move_window,
@@ -95,7 +96,7 @@ class _Traffic:
             others = float(self.soft.radius.max())
             self.reach = others + radius + self.soft.safety_buffer + PLAN_MARGIN
 
-    def _segments(self, t_lo: float, t_hi: float, a: np.ndarray, b: np.ndarray) -> list[int]:
+    def _segments(self, t_lo: float, t_hi: float, a: Vec, b: Vec) -> list[int]:
         assert self.soft is not None
         lo, hi = np.minimum(a, b), np.maximum(a, b)
         idx = self.soft.candidates(t_lo, t_hi, lo, hi, self.reach)
@@ -106,12 +107,16 @@ class _Traffic:
         other = float(self.soft.radius[int(self.soft.uav[k])])
         return self.radius + other + self.soft.safety_buffer + PLAN_MARGIN
 
-    def _geometry(self, k: int) -> tuple[np.ndarray, np.ndarray, float, float]:
+    def _geometry(self, k: int) -> tuple[Vec, Vec, float, float]:
         assert self.soft is not None
         a, b = float(self.soft.t0[k]), float(self.soft.t1[k])
-        q0 = self.soft.p0[k]
-        u = (self.soft.p1[k] - q0) / (b - a)
-        return q0, u, a, b
+        x0, y0, z0 = self.soft.p0[k].tolist()
+        x1, y1, z1 = self.soft.p1[k].tolist()
+        dt = b - a
+        return (x0, y0, z0), ((x1 - x0) / dt, (y1 - y0) / dt, (z1 - z0) / dt), a, b
+
+    def _point(self, c: Cell) -> Vec:
+        return (c[0] * self.vs, c[1] * self.vs, c[2] * self.vs)
 
     def transition(
         self, here: Cell, there: Cell, g: float, hover: bool, x: float, d: float
@@ -119,9 +124,8 @@ class _Traffic:
         """UAVs met by hovering at ``here`` from ``g`` (if ``hover``) then moving at ``x``."""
         if self.soft is None:
             return set()
-        h = np.asarray(here, np.float64) * self.vs
-        h2 = np.asarray(there, np.float64) * self.vs
-        v = (h2 - h) / d
+        h, h2 = self._point(here), self._point(there)
+        v = ((h2[0] - h[0]) / d, (h2[1] - h[1]) / d, (h2[2] - h[2]) / d)
         met: set[int] = set()
         for k in self._segments(g if hover else x, x + d, h, h2):
             q0, u, a, b = self._geometry(k)
@@ -139,9 +143,8 @@ class _Traffic:
     ) -> float:
         """Earliest departure in ``[x, x_max]`` whose transition meets nobody, or ``inf``."""
         assert self.soft is not None
-        h = np.asarray(here, np.float64) * self.vs
-        h2 = np.asarray(there, np.float64) * self.vs
-        v = (h2 - h) / d
+        h, h2 = self._point(here), self._point(there)
+        v = ((h2[0] - h[0]) / d, (h2[1] - h[1]) / d, (h2[2] - h[2]) / d)
         windows: list[tuple[float, float]] = []
         latest = x_max
         for k in self._segments(g if hover else x, x_max + d, h, h2):
@@ -166,7 +169,7 @@ class _Traffic:
         ``inf`` without traffic): the window in which an arrival at ``g`` dominates later ones."""
         if self.soft is None:
             return math.inf
-        p = np.asarray(cell, np.float64) * self.vs
+        p = self._point(cell)
         until = g + horizon
         for k in self._segments(g, until, p, p):
             q0, u, a, b = self._geometry(k)
@@ -177,7 +180,7 @@ class _Traffic:
         """Instants in ``(t_from, t_to]`` at which some traffic leaves ``cell``'s reach."""
         if self.soft is None:
             return []
-        p = np.asarray(cell, np.float64) * self.vs
+        p = self._point(cell)
         out = set()
         for k in self._segments(t_from, t_to, p, p):
             q0, u, a, b = self._geometry(k)
@@ -190,7 +193,7 @@ class _Traffic:
         """UAVs met while hovering at ``goal`` on ``[t, t + wait]``."""
         if self.soft is None or wait <= 0.0:
             return set()
-        p = np.asarray(goal, np.float64) * self.vs
+        p = self._point(goal)
         met: set[int] = set()
         for k in self._segments(t, t + wait, p, p):
             q0, u, a, b = self._geometry(k)

@@ -46,12 +46,24 @@ def _quadratic_roots(qa: float, qb: float, qc: float) -> list[float]:
     return [(-qb - root) / (2.0 * qa), (-qb + root) / (2.0 * qa)]
 
 
+Vec = tuple[float, float, float]
+
+
+def _dot(a: Vec, b: Vec) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _axpy(a: Vec, k: float, b: Vec) -> Vec:
+    """``a + k * b``."""
+    return (a[0] + k * b[0], a[1] + k * b[1], a[2] + k * b[2])
+
+
 def move_window(
-    start: NDArray[np.float64],
-    velocity: NDArray[np.float64],
+    start: Vec,
+    velocity: Vec,
     duration: float,
-    q0: NDArray[np.float64],
-    u: NDArray[np.float64],
+    q0: Vec,
+    u: Vec,
     a: float,
     b: float,
     rho: float,
@@ -60,97 +72,88 @@ def move_window(
     duration]``, comes closer than ``rho`` to ``q0 + u (t - a)``, ``t in [a, b]``.
 
     Returns the closure ``(lo, hi)`` of the (open, convex) set, or None when it is empty or
-    a single point.
+    a single point. Scalar arithmetic in a fixed order, mirrored by the Taichi version.
     """
-    big_a = start - q0 + u * a  # relative position at (x, s) = (0, 0)
-    bx = -u
-    bs = velocity - u
+    base = (start[0] - q0[0] + u[0] * a, start[1] - q0[1] + u[1] * a, start[2] - q0[2] + u[2] * a)
+    bx = (-u[0], -u[1], -u[2])
+    bs = (velocity[0] - u[0], velocity[1] - u[1], velocity[2] - u[2])
     r2 = rho * rho
+    d = duration
+    aa, ab, as_ = _dot(base, base), _dot(base, bx), _dot(base, bs)
+    xx, xs_, ss = _dot(bx, bx), _dot(bx, bs), _dot(bs, bs)
 
     def f(x: float, s: float) -> float:
-        r = big_a + bx * x + bs * s
-        return float(r @ r)
+        return aa + 2.0 * x * ab + 2.0 * s * as_ + x * x * xx + 2.0 * x * s * xs_ + s * s * ss
 
     def inside(x: float, s: float) -> bool:
         eps = 1e-12 * max(1.0, abs(x) + abs(s))
-        return -eps <= s <= duration + eps and a - eps <= x + s <= b + eps
+        return -eps <= s <= d + eps and a - eps <= x + s <= b + eps
 
-    xs: list[float] = []
-    d = duration
+    lo, hi, found = math.inf, -math.inf, False
     for x, s in ((a, 0.0), (b, 0.0), (a - d, d), (b - d, d)):
         if f(x, s) <= r2:
-            xs.append(x)
-    aa, ab, as_ = float(big_a @ big_a), float(big_a @ bx), float(big_a @ bs)
-    xx, xs_, ss = float(bx @ bx), float(bx @ bs), float(bs @ bs)
+            lo, hi, found = min(lo, x), max(hi, x), True
     # edges s = const: F(x) = xx x^2 + 2 (ab + xs_ s) x + (aa + 2 as_ s + ss s^2)
     for s in (0.0, d):
         for x in _quadratic_roots(xx, 2.0 * (ab + xs_ * s), aa + 2.0 * as_ * s + ss * s * s - r2):
             if inside(x, s):
-                xs.append(x)
-    # edges x + s = c: x = c - s, r = (A + Bx c) + (Bs - Bx) s
-    dd = bs - bx
+                lo, hi, found = min(lo, x), max(hi, x), True
+    # edges x + s = c: x = c - s, r = (base + bx c) + (bs - bx) s
+    dd = (bs[0] - bx[0], bs[1] - bx[1], bs[2] - bx[2])
     for c in (a, b):
-        base = big_a + bx * c
-        for s in _quadratic_roots(float(dd @ dd), 2.0 * float(base @ dd), float(base @ base) - r2):
+        e0 = _axpy(base, c, bx)
+        for s in _quadratic_roots(_dot(dd, dd), 2.0 * _dot(e0, dd), _dot(e0, e0) - r2):
             if inside(c - s, s):
-                xs.append(c - s)
-    # vertical tangency: dF/ds = 0 -> s = -(as_ + xs_ x) / ss, then F(x, s(x)) = r2
+                lo, hi, found = min(lo, c - s), max(hi, c - s), True
+    # vertical tangency: dF/ds = 0 -> s = k0 + k1 x, then F(x, s(x)) = r2
     if ss > 0.0:
-        k0, k1 = -as_ / ss, -xs_ / ss  # s = k0 + k1 x
-        c0 = big_a + bs * k0
-        c1 = bx + bs * k1
-        for x in _quadratic_roots(float(c1 @ c1), 2.0 * float(c0 @ c1), float(c0 @ c0) - r2):
+        k0, k1 = -as_ / ss, -xs_ / ss
+        c0 = _axpy(base, k0, bs)
+        c1 = _axpy(bx, k1, bs)
+        for x in _quadratic_roots(_dot(c1, c1), 2.0 * _dot(c0, c1), _dot(c0, c0) - r2):
             if inside(x, k0 + k1 * x):
-                xs.append(x)
-    if not xs:
+                lo, hi, found = min(lo, x), max(hi, x), True
+    if not found or not hi > lo:
         return None
-    lo, hi = min(xs), max(xs)
-    return (lo, hi) if hi > lo else None
+    return (lo, hi)
 
 
 def hover_entry(
-    point: NDArray[np.float64],
-    t_from: float,
-    q0: NDArray[np.float64],
-    u: NDArray[np.float64],
-    a: float,
-    b: float,
-    rho: float,
+    point: Vec, t_from: float, q0: Vec, u: Vec, a: float, b: float, rho: float
 ) -> float:
     """First time ``t >= t_from`` in ``[a, b]`` at which ``q0 + u (t - a)`` is closer than
     ``rho`` to ``point``; ``inf`` if never (hovering up to that time does not conflict)."""
     lo = max(t_from, a)
     if lo >= b:
         return math.inf
-    d0 = q0 + u * (lo - a) - point
-    c = float(d0 @ d0) - rho * rho
+    d0 = (
+        q0[0] + u[0] * (lo - a) - point[0],
+        q0[1] + u[1] * (lo - a) - point[1],
+        q0[2] + u[2] * (lo - a) - point[2],
+    )
+    c = _dot(d0, d0) - rho * rho
     if c < 0.0:
         return lo
-    qa, qb = float(u @ u), 2.0 * float(d0 @ u)
-    roots = [r for r in _quadratic_roots(qa, qb, c) if r >= 0.0] if qa > 0.0 else []
-    if len(roots) < 2 or roots[1] - roots[0] <= 0.0:
-        return math.inf  # tangent or no crossing: never strictly closer
+    qa = _dot(u, u)
+    if qa == 0.0:
+        return math.inf
+    roots = _quadratic_roots(qa, 2.0 * _dot(d0, u), c)
+    if len(roots) < 2 or roots[0] < 0.0 or not roots[1] > roots[0]:
+        return math.inf  # moving away, tangent, or no crossing: never strictly closer
     entry = lo + roots[0]
     return entry if entry < b else math.inf
 
 
-def ball_exit(
-    point: NDArray[np.float64],
-    q0: NDArray[np.float64],
-    u: NDArray[np.float64],
-    a: float,
-    b: float,
-    rho: float,
-) -> float:
+def ball_exit(point: Vec, q0: Vec, u: Vec, a: float, b: float, rho: float) -> float:
     """When ``q0 + u (t - a)``, ``t in [a, b]``, last leaves the open ball of radius ``rho``
     around ``point``; ``-inf`` if it is never inside."""
-    d0 = q0 - point
-    c = float(d0 @ d0) - rho * rho
-    qa, qb = float(u @ u), 2.0 * float(d0 @ u)
+    d0 = (q0[0] - point[0], q0[1] - point[1], q0[2] - point[2])
+    c = _dot(d0, d0) - rho * rho
+    qa = _dot(u, u)
     if qa == 0.0:
         return b if c < 0.0 else -math.inf
-    roots = _quadratic_roots(qa, qb, c)
-    if len(roots) < 2 or roots[1] <= roots[0]:
+    roots = _quadratic_roots(qa, 2.0 * _dot(d0, u), c)
+    if len(roots) < 2 or not roots[1] > roots[0]:
         return -math.inf
     lo, hi = a + roots[0], a + roots[1]
     if hi <= a or lo >= b:
