@@ -1,0 +1,148 @@
+"""The compiled soft-obstacle store and queries against the NumPy reference, bit for bit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dtapp.kernels.conflicts import Segments
+from dtapp.kernels.occupancy import SoftObstacles, ball_exit, hover_entry, move_window
+from dtapp.kernels.traffic import EXITS, TrafficIndex, probe_geometry, probe_queries
+from dtapp.sfipp_reference import _Traffic
+
+
+def random_case(rng: np.random.Generator) -> list[float]:
+    p = rng.uniform(-3, 3, 3)
+    off = rng.integers(-1, 2, 3).astype(float)
+    d = float(np.linalg.norm(off) / rng.uniform(0.5, 3)) or 1.0
+    q0 = rng.uniform(-3, 3, 3)
+    a = float(rng.uniform(-4, 4))
+    b = a + float(rng.uniform(0.2, 5))
+    u = rng.uniform(-3, 3, 3) / (b - a) if rng.random() < 0.8 else np.zeros(3)
+    return [
+        *p,
+        *(off / d),
+        d,
+        *q0,
+        *u,
+        a,
+        b,
+        float(rng.uniform(0.5, 3)),
+        *rng.uniform(-3, 3, 3),
+        float(rng.uniform(-5, 5)),
+    ]
+
+
+def test_geometry_is_bit_identical() -> None:
+    rng = np.random.default_rng(7)
+    cases = np.array([random_case(rng) for _ in range(600)])
+    out = probe_geometry(cases)
+    for c, o in zip(cases.tolist(), out.tolist(), strict=True):
+        p, v, d, q0, u = tuple(c[0:3]), tuple(c[3:6]), c[6], tuple(c[7:10]), tuple(c[10:13])
+        a, b, rho, pt, tf = c[13], c[14], c[15], tuple(c[16:19]), c[19]
+        w = move_window(p, v, d, q0, u, a, b, rho)  # type: ignore[arg-type]
+        assert (o[0] == 1.0) == (w is not None)
+        if w is not None:
+            assert (o[1], o[2]) == w
+        assert o[3] == hover_entry(pt, tf, q0, u, a, b, rho)  # type: ignore[arg-type]
+        assert o[4] == ball_exit(pt, q0, u, a, b, rho)  # type: ignore[arg-type]
+
+
+def random_walk(rng: np.random.Generator, row: int, t0: float, n: int = 0) -> Segments:
+    n = n or int(rng.integers(3, 12))
+    cells = [rng.integers(0, 8, 3)]
+    for _ in range(n):
+        step = rng.integers(-1, 2, 3) if rng.random() < 0.8 else np.zeros(3, np.int64)
+        cells.append(np.clip(cells[-1] + step, 0, 7))
+    pos = np.array(cells, np.float64)
+    dur = np.where(
+        np.all(pos[1:] == pos[:-1], axis=1),
+        rng.uniform(0.5, 3, n),
+        np.linalg.norm(pos[1:] - pos[:-1], axis=1) / rng.uniform(0.5, 2),
+    )
+    t = t0 + np.concatenate([[0.0], np.cumsum(dur)])
+    return Segments(uav=np.full(n, row, np.int32), t0=t[:-1], t1=t[1:], p0=pos[:-1], p1=pos[1:])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_queries_match_the_reference(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n_uav = 10
+    radius = rng.uniform(0.3, 1.2, n_uav)
+    buffer = float(rng.uniform(0, 0.5))
+    soft = SoftObstacles(radius=radius, safety_buffer=buffer)
+    index = TrafficIndex(
+        radius, buffer, cell=float(rng.uniform(2, 9)), bucket=float(rng.uniform(0.5, 5)), slots=64
+    )
+    for row in range(1, n_uav):
+        seg = random_walk(rng, row, float(rng.uniform(0, 10)))
+        soft.insert(row, seg)
+        index.insert(row, seg)
+    for row in (3, 5):  # in-place removal, and re-insertion of another path
+        soft.remove(row)
+        index.remove(row)
+    seg = random_walk(rng, 5, 2.0)
+    soft.insert(5, seg)
+    index.insert(5, seg)
+    me_r = 0.6
+    ref = _Traffic(soft, 0, me_r, 1.0)
+    cases = []
+    for _ in range(200):
+        here = rng.integers(0, 8, 3)
+        there = np.clip(here + rng.integers(-1, 2, 3), 0, 7)
+        if np.array_equal(here, there):
+            there = here + np.array([1, 0, 0])
+        d = float(np.linalg.norm(there - here)) / 1.3
+        g = float(rng.uniform(0, 15))
+        x = g + float(rng.uniform(0, 3))
+        cases.append(
+            [
+                *here,
+                *there,
+                g,
+                float(rng.random() < 0.7),
+                x,
+                d,
+                x + 20.0,
+                15.0,
+                float(rng.uniform(0, 4)),
+            ]
+        )
+    out = probe_queries(index, 0, me_r, np.array(cases))
+    for case, o in zip(cases, out.tolist(), strict=True):
+        here = tuple(int(v) for v in case[0:3])
+        there = tuple(int(v) for v in case[3:6])
+        g, hover, x, d, x_max, horizon, wait = (
+            case[6],
+            bool(case[7]),
+            case[8],
+            case[9],
+            case[10],
+            case[11],
+            case[12],
+        )
+        assert o[0] == len(ref.transition(here, there, g, hover, x, d)), (seed, case)  # type: ignore[arg-type]
+        assert o[1] == ref.free_departure(here, there, g, hover, x, d, x_max), (seed, case)  # type: ignore[arg-type]
+        assert o[2] == ref.free_until(here, g, horizon), (seed, case)  # type: ignore[arg-type]
+        assert o[3] == len(ref.goal_wait(here, g, wait)), (seed, case)  # type: ignore[arg-type]
+        exits = ref.exits(here, g, g + horizon)[:EXITS]  # type: ignore[arg-type]
+        assert o[4] == len(exits) and o[5 : 5 + len(exits)] == exits, (seed, case)
+
+
+def test_removal_compacts_without_losing_paths() -> None:
+    index = TrafficIndex(np.ones(4), 0.5, slots=16)
+    rng = np.random.default_rng(1)
+    paths = {row: random_walk(rng, row, 0.0, n=6) for row in range(4)}
+    for row, seg in paths.items():
+        index.insert(row, seg)
+    index.remove(0)
+    assert index.rows() == {1, 2, 3}
+    index.remove(1)
+    index.remove(2)  # the dead now outnumber the living: compacted
+    assert index.n_dead == 0 and index.rows() == {3}
+    assert index.n_seg == len(paths[3])
+    kept = index._segments_of(3)
+    assert np.allclose(kept.p1, paths[3].p1) and np.array_equal(kept.t0, paths[3].t0)
+    assert math.isfinite(float(index.seg_f[: index.n_seg, 0].max()))
