@@ -30,9 +30,11 @@ the law where the paper's pseudo-code is loose:
   from ``g1`` to ``g2`` meets no soft obstacle: it could wait and do the same. So each node
   carries ``free_until``, the first instant hovering at its voxel would conflict (``inf``
   without traffic, at most ``max_traffic_wait`` ahead otherwise). A new node is dropped when
-  the best open node or one of the last four expanded nodes of its state and of a bucket no
-  higher dominates it; a popped node is skipped when an expanded one does. Without traffic
-  this is plain SIPP: each state is expanded once per bucket, at its earliest arrival.
+  the best open node of its state and of a bucket no higher dominates it, or one of the
+  last four expanded ones is still free at ``g`` (``g <= free_until``: the state stays closed
+  for earlier arrivals too, as in A* without re-opening; a deferred expansion never re-opens
+  it); a popped node is skipped likewise. Without traffic this is plain SIPP: each state is
+  expanded once per bucket.
 - **Ground delay**: from the ground at the start of an outbound leg, each first move is also
   tried departing at the first eight instants at which nearby traffic clears the hub.
 - **Pruning** (Algorithm 2) comes as a table (:mod:`dtapp.pruning`); the goal is always kept.
@@ -263,13 +265,15 @@ def plan_leg_reference(
 
     def dominated(state: tuple[Cell, int], bucket: int, g: float, with_open: bool) -> bool:
         """Whether a node of no more conflicts reached ``state`` no later and could have
-        hovered there, meeting nobody, until ``g``."""
+        hovered there, meeting nobody, until ``g`` — or the state is closed for ``g``: an
+        expanded node's window reaches ``g`` (no re-opening for earlier arrivals)."""
         for b in range(bucket + 1):
-            labels = list(closed.get((state, b), ()))
-            if with_open and (state, b) in open_best:
-                labels.append(open_best[(state, b)])
-            if any(g1 <= g <= until for g1, until in labels):
+            if any(g <= until for _, until in closed.get((state, b), ())):
                 return True
+            if with_open and (state, b) in open_best:
+                g1, until = open_best[(state, b)]
+                if g1 <= g <= until:
+                    return True
         return False
 
     seq = 0
