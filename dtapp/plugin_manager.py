@@ -21,6 +21,7 @@ BUILTIN_PLUGINS: tuple[str, ...] = (
     "dtapp.plugins.conflict_checkers",
     "dtapp.plugins.generators",
     "dtapp.plugins.pruning",
+    "dtapp.plugins.planners",
 )
 
 KINDS: dict[str, str] = {
