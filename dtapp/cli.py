@@ -95,6 +95,15 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--time-limit", type=_positive, default=300.0, help="seconds (default 300)")
     plan.add_argument("--seed", type=_non_negative_int, default=0, help="random seed")
     plan.add_argument("--max-iterations", type=_non_negative_int, default=None, help="LNS cap")
+    plan.add_argument(
+        "--heuristic", choices=["octile", "euclidean"], default="octile", help="leg heuristic"
+    )
+    plan.add_argument(
+        "--acceptance",
+        choices=["fewer-pairs", "all-planned", "conflict-free"],
+        default="fewer-pairs",
+        help="when an LNS repair is kept (default fewer-pairs)",
+    )
     plan.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
     sub.add_parser("plugins", help="list every registered part by kind")
@@ -197,21 +206,59 @@ def example_scenario(name: str) -> Any:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from dtapp.io import load_scenario
+    from dtapp.atomic import write_text_atomic
+    from dtapp.config import PlanConfig
+    from dtapp.io import load_scenario, solution_to_json
     from dtapp.plugin_manager import default_parts
+    from dtapp.progress import RichProgress
+    from dtapp.solver import plan
 
     scenario = example_scenario(args.example) if args.example else load_scenario(args.scenario)
-    solvers = default_parts()["solver"]
-    if len(solvers) == 0:
+    parts = default_parts()
+    for flag, kind in (
+        ("solver", "solver"),
+        ("planner", "planner"),
+        ("pruning", "pruning"),
+        ("neighbourhood", "neighbourhood"),
+    ):
+        name = getattr(args, flag)
+        if name not in parts[kind]:
+            known = ", ".join(parts[kind].names())
+            raise DtappError(f"--{flag}: unknown {kind} {name!r} (known: {known})")
+    try:
+        config = PlanConfig(
+            solver=args.solver,
+            planner=args.planner,
+            pruning=args.pruning,
+            heuristic=args.heuristic,
+            neighbourhood=args.neighbourhood,
+            neighbourhood_size=args.neighbourhood_size,
+            acceptance=args.acceptance,
+            time_limit=args.time_limit,
+            seed=args.seed,
+            max_iterations=args.max_iterations,
+        )
+    except ValueError as err:
+        raise DtappError(str(err)) from None
+    with RichProgress(len(scenario.fleet), quiet=args.quiet) as progress:
+        solution = plan(scenario, config, progress)
+    write_text_atomic(args.output, jsontext.dumps(solution_to_json(solution)))
+    stats = solution.stats
+    if not args.quiet:
         print(
-            f"dtapp plan: planning is not available yet (no solver is registered); "
-            f"{scenario.name or 'the scenario'} was read and checked, nothing was written",
+            f"{solution.status}: {len(solution.paths)}/{len(scenario.fleet)} UAVs planned, "
+            f"{stats['conflicts']} conflicting pairs, {stats['iterations']} repair iterations, "
+            f"flowtime {stats['flowtime']:.3f} s ({_ratio(stats)} x lower bound), "
+            f"{stats['runtime_s']:.2f} s planning (+{stats['compile_s']:.2f} s start-up); "
+            f"wrote {args.output}",
             file=sys.stderr,
         )
-        return EXIT_UNAVAILABLE
-    solvers.get(args.solver)  # names the unknown solver as an error
-    print("dtapp plan: planning is not available yet; nothing was written", file=sys.stderr)
-    return EXIT_UNAVAILABLE
+    return EXIT_INTERRUPTED if stats.get("interrupted") else EXIT_OK
+
+
+def _ratio(stats: Any) -> str:
+    lower = float(stats["lower_bound"])
+    return f"{float(stats['flowtime']) / lower:.4f}" if lower > 0 else "n/a"
 
 
 def _cmd_plugins(args: argparse.Namespace) -> int:

@@ -22,6 +22,8 @@ BUILTIN_PLUGINS: tuple[str, ...] = (
     "dtapp.plugins.generators",
     "dtapp.plugins.pruning",
     "dtapp.plugins.planners",
+    "dtapp.plugins.neighbourhoods",
+    "dtapp.plugins.solvers",
 )
 
 KINDS: dict[str, str] = {

@@ -119,18 +119,58 @@ def test_bad_flag_is_one_line(files: tuple[Path, Path]) -> None:
     assert "--time-limit" in r.stderr
 
 
-def test_plan_checks_input_and_writes_nothing_until_a_solver_exists(
-    tmp_path: Path, files: tuple[Path, Path]
-) -> None:
+def test_plan_writes_a_valid_plan(tmp_path: Path, files: tuple[Path, Path]) -> None:
     out = tmp_path / "plan.json"
-    r = dtapp("plan", str(files[0]), "-o", str(out), "--seed", "3")
-    assert r.returncode == 3, r.stderr
-    assert "planning is not available yet" in r.stderr
-    assert not out.exists()
+    r = dtapp("plan", str(files[0]), "-o", str(out), "--seed", "3", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert r.stderr == "" and r.stdout == ""
+    check = dtapp("validate", str(files[0]), str(out))
+    assert check.returncode == 0, check.stdout
+    plan = json.loads(out.read_text())
+    assert plan["status"] == "solved" and plan["stats"]["conflicts"] == 0
+    for key in ("runtime_s", "compile_s", "iterations", "conflicts_history", "flowtime",
+                "lower_bound", "takeoff_delay", "expansions"):  # fmt: skip
+        assert key in plan["stats"], key
+
+
+def test_plan_bad_input_writes_nothing(tmp_path: Path, files: tuple[Path, Path]) -> None:
+    out = tmp_path / "plan.json"
     files[0].write_text(json.dumps(b.scenario([b.uav(radius=0)])))
     r = dtapp("plan", str(files[0]), "-o", str(out))
     assert r.returncode == 2 and "uavs[0].radius: must be > 0" in r.stderr
     assert not out.exists()
+    files[0].write_text(json.dumps(b.scenario()))
+    r = dtapp("plan", str(files[0]), "-o", str(out), "--planner", "astar")
+    assert r.returncode == 2 and "--planner: unknown planner 'astar'" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_plan_interrupted_writes_the_best_plan(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    uavs = [
+        b.uav(f"u{k}", hub=(1, 1, 0), delivery=(2 + k % 6, 8, 1 + k % 2), t_init=1.0 + k % 3)
+        for k in range(40)
+    ]
+    scenario = write(tmp_path / "s.json", b.scenario(uavs, shape=(10, 10, 3), safety_buffer=0.3))
+    out = tmp_path / "plan.json"
+    env = dict(os.environ, DTAPP_DISABLE_PLUGIN_AUTOLOAD="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dtapp.cli", "plan", str(scenario), "-o", str(out),
+         "--planner", "sfipp-st-reference", "--quiet"],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(6.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    plan = json.loads(out.read_text())
+    assert plan["stats"]["interrupted"] is True
+    check = dtapp("validate", str(scenario), str(out), "--json")
+    report = json.loads(check.stdout)
+    assert not any(v["rule"] == "claims" for v in report["violations"]), report["violations"]
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
 
 
 def test_generate_is_byte_identical_whatever_the_output_name(tmp_path: Path) -> None:

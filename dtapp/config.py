@@ -1,0 +1,58 @@
+"""The one configuration object of a planning run; the CLI and the benchmark harness build it.
+
+Parts are chosen by their registered names (see ``dtapp plugins``), so an ablation is a
+different config, not a different code path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+Acceptance = Literal["fewer-pairs", "all-planned", "conflict-free"]
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """How to plan a scenario (DTAPP-IICR, the paper's Sec. 4.4-4.5)."""
+
+    solver: str = "dtapp-iicr"
+    """Multi-agent solver: ``dtapp-iicr`` (prioritised planning + LNS repair) or ``pp``."""
+    planner: str = "sfipp-st"
+    """Single-agent leg planner (``sfipp-st`` compiled, ``sfipp-st-reference`` Python)."""
+    pruning: str = "directional"
+    """Neighbour pruning rule of the leg search (``directional``, ``directional-paper``,
+    ``none``)."""
+    heuristic: Literal["octile", "euclidean"] = "octile"
+    """Leg search heuristic: octile distance (default) or the paper's straight line."""
+    neighbourhood: str = "collision-graph"
+    """LNS neighbourhood heuristic (``collision-graph``, ``random``, ``conflict-site``)."""
+    neighbourhood_size: int = 10
+    """UAVs replanned per LNS iteration (the paper's N)."""
+    acceptance: Acceptance = "fewer-pairs"
+    """When a repair is kept: ``fewer-pairs`` (MAPF-LNS2: every replanned UAV found a path
+    and the number of conflicting pairs did not grow), ``all-planned`` (the paper, literally:
+    every replanned UAV found a path) or ``conflict-free`` (the paper's other reading: every
+    replanned path is free of conflicts with the paths kept so far)."""
+    repair_order: Literal["random", "priority"] = "random"
+    """Order in which a neighbourhood's UAVs are replanned: a seeded random order each
+    iteration (default, as MAPF-LNS2: the same order would keep rebuilding the same plan) or
+    the priority order (the paper)."""
+    time_limit: float = 300.0
+    """Seconds of planning (interpreter start and kernel compilation excluded)."""
+    seed: int = 0
+    """Seeds the tie-break of equal start times and the LNS's random choices."""
+    max_iterations: int | None = None
+    """Cap on LNS iterations (with a seed, makes a run reproducible whatever the machine)."""
+    max_traffic_wait: float = 120.0
+    """Longest wait for traffic the leg search considers before one move (seconds)."""
+
+    def __post_init__(self) -> None:
+        if self.neighbourhood_size < 1:
+            raise ValueError(f"--neighbourhood-size: must be >= 1, got {self.neighbourhood_size}")
+        if not self.time_limit > 0:
+            raise ValueError(f"--time-limit: must be > 0, got {self.time_limit}")
+        if self.max_iterations is not None and self.max_iterations < 0:
+            raise ValueError(f"--max-iterations: must be >= 0, got {self.max_iterations}")
+        if self.seed < 0:
+            raise ValueError(f"--seed: must be >= 0, got {self.seed}")

@@ -1,0 +1,411 @@
+"""DTAPP-IICR (the paper's Sec. 4.4, Algorithm 3) and the PP baseline.
+
+**Initial plan**: UAVs in order of ``t_init`` (equal start times shuffled with the seed), each
+planned with SFIPP-ST against the paths planned so far as soft obstacles. A UAV that no path
+serves within its deadline and endurance, whatever the others do (the leg search fails on
+hard constraints alone: other UAVs are never hard for it), is rejected with the reason.
+
+**Repair** (LNS, Sec. 4.5): while conflicting pairs remain and time and the iteration cap
+allow, a neighbourhood heuristic picks UAVs; their paths leave the soft-obstacle store; they
+are replanned one by one in priority order, each new path a soft obstacle for the next; the
+repair is accepted or rolled back by ``config.acceptance`` (see :class:`~dtapp.config.
+PlanConfig`). Conflicts are recounted for the replanned UAVs only: the other UAVs' paths sit
+in a :class:`~dtapp.kernels.conflicts.ConflictIndex` (the replanned ones switched off) that
+each new path is queried against, and the index is rebuilt only after an accepted repair.
+The best plan found is kept; an interrupt (Ctrl-C) ends the run with it.
+
+**PP** (the paper's baseline): the same order and planner, other UAVs hard: a UAV whose best
+path still has a conflict is rejected (the search minimises conflicts first, so a
+conflict-free path is found whenever one exists within the limits).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from dtapp.config import PlanConfig
+from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, find_conflicts
+from dtapp.kernels.occupancy import SoftObstacles
+from dtapp.legs import LegRequest, SearchOptions, SearchSpace
+from dtapp.model import Scenario, Solution, Status, UavPath, lower_bound_times
+from dtapp.plugin_manager import Parts, default_parts
+from dtapp.repair import RepairState
+from dtapp.roundtrip import LegPlanner, plan_roundtrip, search_space
+from dtapp.segments import fleet_segments, path_segments
+from dtapp.tolerances import SEPARATION_TOL
+
+
+class Progress(Protocol):
+    """Where a run reports how it is going (the CLI draws it on stderr)."""
+
+    def initial(self, planned: int, total: int) -> None: ...
+
+    def iteration(self, iteration: int, conflicts: int, elapsed: float) -> None: ...
+
+
+class _Silent:
+    def initial(self, planned: int, total: int) -> None:
+        pass
+
+    def iteration(self, iteration: int, conflicts: int, elapsed: float) -> None:
+        pass
+
+
+@dataclass
+class _Run:
+    """Mutable state of one run."""
+
+    scenario: Scenario
+    config: PlanConfig
+    leg_planner: LegPlanner
+    options: SearchOptions
+    rng: np.random.Generator
+    started: float
+    soft: SoftObstacles
+    space: SearchSpace
+    paths: dict[int, UavPath] = field(default_factory=dict)
+    conflicts: dict[int, int] = field(default_factory=dict)
+    rejected: dict[int, str] = field(default_factory=dict)
+    expanded: int = 0
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.started
+
+    def plan_one(self, row: int) -> UavPath | None:
+        result = plan_roundtrip(
+            self.scenario, self.space, row, self.options, self.leg_planner, self.soft
+        )
+        self.expanded += result.expanded
+        if result.path is None:
+            self.rejected[row] = result.reason
+            return None
+        self.paths[row] = result.path
+        self.conflicts[row] = result.conflicts
+        self.soft.insert(row, path_segments(result.path, row, self.scenario.grid.voxel_size))
+        return result.path
+
+
+def priority_order(scenario: Scenario, seed: int) -> list[int]:
+    """Rows by ``t_init``; equal start times in a seeded random order (Alg. 3, lines 1-3)."""
+    rng = np.random.default_rng(seed)
+    tie = rng.permutation(len(scenario.fleet))
+    return [int(r) for r in np.lexsort((tie, scenario.fleet.t_init))]
+
+
+def _start(scenario: Scenario, config: PlanConfig, parts: Parts) -> _Run:
+    options = SearchOptions(
+        pruning=parts["pruning"].create(config.pruning),
+        heuristic=config.heuristic,
+        max_traffic_wait=config.max_traffic_wait,
+    )
+    return _Run(
+        scenario=scenario,
+        config=config,
+        leg_planner=parts["planner"].create(config.planner),
+        options=options,
+        rng=np.random.default_rng(config.seed),
+        started=time.perf_counter(),
+        soft=SoftObstacles(radius=scenario.fleet.radius, safety_buffer=scenario.safety_buffer),
+        space=search_space(scenario),
+    )
+
+
+def _all_pairs(run: _Run) -> ConflictPairs:
+    rows = sorted(run.paths)
+    segments = fleet_segments([run.paths[r] for r in rows], rows, run.scenario.grid.voxel_size)
+    return find_conflicts(
+        segments, run.scenario.fleet.radius, run.scenario.safety_buffer, SEPARATION_TOL
+    )
+
+
+def _graph(
+    pairs: ConflictPairs,
+) -> tuple[dict[int, set[int]], dict[tuple[int, int], tuple[float, np.ndarray]]]:
+    graph: dict[int, set[int]] = {}
+    first: dict[tuple[int, int], tuple[float, np.ndarray]] = {}
+    for a, b, t, pa in zip(
+        pairs.a.tolist(), pairs.b.tolist(), pairs.time.tolist(), pairs.pos_a, strict=True
+    ):
+        graph.setdefault(a, set()).add(b)
+        graph.setdefault(b, set()).add(a)
+        first[(a, b)] = (t, pa)
+    return graph, first
+
+
+def solve_iicr(
+    scenario: Scenario,
+    config: PlanConfig,
+    parts: Parts | None = None,
+    progress: Progress | None = None,
+) -> Solution:
+    """DTAPP-IICR: prioritised initial plan, then LNS repair (see the module docstring)."""
+    parts = parts or default_parts()
+    progress = progress or _Silent()
+    run = _start(scenario, config, parts)
+    neighbourhood = parts["neighbourhood"].create(config.neighbourhood)
+    order = priority_order(scenario, config.seed)
+    history: list[int] = []
+    iterations = 0
+    best: tuple[int, dict[int, UavPath]] | None = None
+    interrupted = False
+    try:
+        for k, row in enumerate(order):
+            run.plan_one(row)
+            progress.initial(k + 1, len(order))
+        pairs = _all_pairs(run)
+        best = (len(pairs), dict(run.paths))
+        graph, first = _graph(pairs)
+        index = _index(run)
+        while len(pairs) and run.elapsed() < config.time_limit:
+            if config.max_iterations is not None and iterations >= config.max_iterations:
+                break
+            iterations += 1
+            state = RepairState(scenario, run.paths, graph, first)
+            chosen = neighbourhood(state, config.neighbourhood_size, run.rng)
+            new_pairs, accepted = _repair(run, index, pairs, chosen, order)
+            if accepted:
+                pairs = new_pairs
+                graph, first = _graph(pairs)
+                index = _index(run)
+                if len(pairs) < best[0]:
+                    best = (len(pairs), dict(run.paths))
+            history.append(len(pairs))
+            progress.iteration(iterations, len(pairs), run.elapsed())
+    except KeyboardInterrupt:
+        interrupted = True
+    paths = best[1] if best is not None else dict(run.paths)
+    return _solution(run, paths, iterations, history, interrupted)
+
+
+def _index(run: _Run) -> ConflictIndex:
+    rows = sorted(run.paths)
+    segments = fleet_segments([run.paths[r] for r in rows], rows, run.scenario.grid.voxel_size)
+    return ConflictIndex(
+        segments, run.scenario.fleet.radius, run.scenario.safety_buffer, SEPARATION_TOL
+    )
+
+
+def _repair(
+    run: _Run, index: ConflictIndex, pairs: ConflictPairs, chosen: list[int], order: list[int]
+) -> tuple[ConflictPairs, bool]:
+    """Replan ``chosen``; keep the new paths (True) or restore the old ones (False)."""
+    rank = {row: k for k, row in enumerate(order)}
+    chosen = sorted(set(chosen) & set(run.paths), key=rank.__getitem__)
+    if run.config.repair_order == "random":
+        chosen = [chosen[int(k)] for k in run.rng.permutation(len(chosen))]
+    old = {r: run.paths[r] for r in chosen}
+    old_conflicts = {r: run.conflicts[r] for r in chosen}
+    for r in chosen:
+        run.soft.remove(r)
+        del run.paths[r]
+    ok = True
+    for r in chosen:
+        path = run.plan_one(r)
+        if path is None:
+            run.rejected.pop(r, None)  # it was served before: this is a failed repair only
+            ok = False
+            break
+        if run.config.acceptance == "conflict-free" and run.conflicts[r] > 0:
+            ok = False
+            break
+    new_pairs = pairs
+    if ok:
+        new_pairs = _recount(run, index, pairs, chosen)
+        if run.config.acceptance == "fewer-pairs" and len(new_pairs) > len(pairs):
+            ok = False
+    if not ok:
+        for r in chosen:
+            run.soft.remove(r)
+            run.paths.pop(r, None)
+        for r in chosen:
+            run.paths[r] = old[r]
+            run.conflicts[r] = old_conflicts[r]
+            run.soft.insert(r, path_segments(old[r], r, run.scenario.grid.voxel_size))
+        return pairs, False
+    return new_pairs, True
+
+
+def _recount(
+    run: _Run, index: ConflictIndex, pairs: ConflictPairs, chosen: list[int]
+) -> ConflictPairs:
+    """The plan's conflicting pairs after replanning ``chosen``, checking only their paths."""
+    vs = run.scenario.grid.voxel_size
+    fleet = run.scenario.fleet
+    involved = set(chosen)
+    keep = np.array(
+        [
+            a not in involved and b not in involved
+            for a, b in zip(pairs.a.tolist(), pairs.b.tolist(), strict=True)
+        ],
+        bool,
+    )
+    parts_a, parts_b, parts_t = [pairs.a[keep]], [pairs.b[keep]], [pairs.time[keep]]
+    parts_pa, parts_pb = [pairs.pos_a[keep]], [pairs.pos_b[keep]]
+    for r in chosen:
+        index.set_active(r, False)
+    try:
+        for r in chosen:
+            hits = index.query(
+                path_segments(run.paths[r], r, vs), float(fleet.radius[r]), exclude=r
+            )
+            a = np.minimum(hits.a, hits.b).astype(np.int32)
+            b = np.maximum(hits.a, hits.b).astype(np.int32)
+            swap = hits.a > hits.b
+            parts_a.append(a)
+            parts_b.append(b)
+            parts_t.append(hits.time)
+            parts_pa.append(np.where(swap[:, None], hits.pos_b, hits.pos_a))
+            parts_pb.append(np.where(swap[:, None], hits.pos_a, hits.pos_b))
+    finally:
+        for r in chosen:
+            index.set_active(r, True)
+    among = find_conflicts(
+        fleet_segments([run.paths[r] for r in chosen], chosen, vs),
+        fleet.radius,
+        run.scenario.safety_buffer,
+        SEPARATION_TOL,
+    )
+    parts_a.append(among.a)
+    parts_b.append(among.b)
+    parts_t.append(among.time)
+    parts_pa.append(among.pos_a)
+    parts_pb.append(among.pos_b)
+    a, b = np.concatenate(parts_a), np.concatenate(parts_b)
+    order = np.lexsort((b, a))
+    return ConflictPairs(
+        a=a[order],
+        b=b[order],
+        time=np.concatenate(parts_t)[order],
+        pos_a=np.concatenate(parts_pa)[order],
+        pos_b=np.concatenate(parts_pb)[order],
+    )
+
+
+def solve_pp(
+    scenario: Scenario,
+    config: PlanConfig,
+    parts: Parts | None = None,
+    progress: Progress | None = None,
+) -> Solution:
+    """Prioritised planning with the other UAVs as hard obstacles (the paper's baseline)."""
+    parts = parts or default_parts()
+    progress = progress or _Silent()
+    run = _start(scenario, config, parts)
+    order = priority_order(scenario, config.seed)
+    interrupted = False
+    try:
+        for k, row in enumerate(order):
+            if run.elapsed() >= config.time_limit:
+                run.rejected[row] = "not planned within the time limit"
+                continue
+            path = run.plan_one(row)
+            if path is not None and run.conflicts[row] > 0:
+                run.soft.remove(row)
+                del run.paths[row]
+                run.rejected[row] = "no conflict-free path meets its deadline and endurance"
+            progress.initial(k + 1, len(order))
+    except KeyboardInterrupt:
+        interrupted = True
+    return _solution(run, dict(run.paths), 0, [], interrupted)
+
+
+def _solution(
+    run: _Run, paths: dict[int, UavPath], iterations: int, history: list[int], interrupted: bool
+) -> Solution:
+    scenario = run.scenario
+    fleet = scenario.fleet
+    rows = sorted(paths)
+    pairs = (
+        find_conflicts(
+            fleet_segments([paths[r] for r in rows], rows, scenario.grid.voxel_size),
+            fleet.radius,
+            scenario.safety_buffer,
+            SEPARATION_TOL,
+        )
+        if rows
+        else ConflictPairs.empty()
+    )
+    reasons = dict(run.rejected)
+    for row in range(len(fleet)):
+        if row not in paths and row not in reasons:
+            reasons[row] = "interrupted before it was planned" if interrupted else "not planned"
+    status: Status = "failed" if len(pairs) else "partial" if reasons else "solved"
+    flowtime = float(sum(paths[r].times[-1] - fleet.t_init[r] for r in rows))
+    delays = np.array([paths[r].times[0] - fleet.t_init[r] for r in rows]) if rows else np.zeros(1)
+    stats = {
+        "runtime_s": run.elapsed(),
+        "iterations": iterations,
+        "conflicts": len(pairs),
+        "conflicts_history": history,
+        "flowtime": flowtime,
+        "lower_bound": float(lower_bound_times(fleet, scenario.grid.voxel_size)[rows].sum()),
+        "takeoff_delay": {
+            "median": float(np.median(delays)),
+            "p95": float(np.percentile(delays, 95)),
+            "max": float(delays.max()),
+        },
+        "expansions": run.expanded,
+        "interrupted": interrupted,
+        "solver": run.config.solver,
+        "planner": run.config.planner,
+        "seed": run.config.seed,
+    }
+    rejected = tuple(fleet.ids[r] for r in sorted(reasons))
+    return Solution(
+        scenario=scenario.name,
+        status=status,
+        paths=tuple(paths[r] for r in rows),
+        rejected=rejected,
+        reasons={fleet.ids[r]: reasons[r] for r in sorted(reasons)},
+        stats=stats,
+    )
+
+
+Solver = Callable[[Scenario, PlanConfig, "Parts | None", "Progress | None"], Solution]
+"""``(scenario, config, parts, progress) -> Solution``: what a solver plugin's factory returns."""
+
+
+def plan(
+    scenario: Scenario, config: PlanConfig | None = None, progress: Progress | None = None
+) -> Solution:
+    """Plan every UAV of ``scenario`` with the solver ``config.solver`` names.
+
+    The kernels are compiled (or loaded from the cache) before the clock starts: the
+    solution's ``stats.compile_s`` is that time, ``stats.runtime_s`` the planning time."""
+    config = config or PlanConfig()
+    parts = default_parts()
+    solver = parts["solver"].create(config.solver)
+    compile_s = warm_up(scenario, parts["planner"].create(config.planner))
+    solution: Solution = solver(scenario, config, parts, progress)
+    stats = dict(solution.stats)
+    stats["compile_s"] = compile_s
+    return Solution(
+        scenario=solution.scenario,
+        status=solution.status,
+        paths=solution.paths,
+        rejected=solution.rejected,
+        reasons=solution.reasons,
+        stats=stats,
+    )
+
+
+def warm_up(scenario: Scenario, leg_planner: LegPlanner) -> float:
+    """Run one trivial leg so that kernel compilation is not counted as planning time."""
+    started = time.perf_counter()
+    fleet = scenario.fleet
+    if len(fleet):
+        hub = tuple(int(c) for c in fleet.hub[0])
+        request = LegRequest(start=hub, goal=hub, depart=1.0, speed=1.0, exempt=(hub,))  # type: ignore[arg-type]
+        leg_planner(
+            search_space(scenario),
+            request,
+            SearchOptions(default_parts()["pruning"].create("none")),
+            None,
+            -1,
+        )
+    return time.perf_counter() - started
