@@ -6,6 +6,7 @@ first runs (see :mod:`dtapp.kernels.runtime`).
 
 from __future__ import annotations
 
+from dtapp.config import PlanConfig
 from dtapp.errors import DtappError, ScenarioError, SolutionError
 from dtapp.hookspecs import hookimpl
 from dtapp.io import (
@@ -19,6 +20,7 @@ from dtapp.io import (
     solution_to_json,
 )
 from dtapp.model import Fleet, Grid, NoFlyZone, Scenario, Solution, UavPath, VoxelSet
+from dtapp.solver import plan
 from dtapp.validate import ValidationReport, Violation, validate
 
 __version__ = "0.1.0"
@@ -28,6 +30,7 @@ __all__ = [
     "Fleet",
     "Grid",
     "NoFlyZone",
+    "PlanConfig",
     "Scenario",
     "ScenarioError",
     "Solution",
@@ -42,6 +45,7 @@ __all__ = [
     "load_solution",
     "parse_scenario",
     "parse_solution",
+    "plan",
     "save_scenario",
     "save_solution",
     "scenario_to_json",

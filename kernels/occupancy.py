@@ -161,6 +161,21 @@ def ball_exit(point: Vec, q0: Vec, u: Vec, a: float, b: float, rho: float) -> fl
     return min(hi, b)
 
 
+def ball_window(point: Vec, q0: Vec, u: Vec, a: float, b: float, rho: float) -> tuple[float, float]:
+    """The open time interval during which ``q0 + u (t - a)``, ``t in [a, b]``, is inside the
+    open ball of radius ``rho`` around ``point``; ``(inf, -inf)`` if never."""
+    d0 = (q0[0] - point[0], q0[1] - point[1], q0[2] - point[2])
+    c = _dot(d0, d0) - rho * rho
+    qa = _dot(u, u)
+    if qa == 0.0:
+        return (a, b) if c < 0.0 else (math.inf, -math.inf)
+    roots = _quadratic_roots(qa, 2.0 * _dot(d0, u), c)
+    if len(roots) < 2 or not roots[1] > roots[0]:
+        return (math.inf, -math.inf)
+    lo, hi = max(a + roots[0], a), min(a + roots[1], b)
+    return (lo, hi) if hi > lo else (math.inf, -math.inf)
+
+
 @dataclass
 class SoftObstacles:
     """The other UAVs' segments, one UAV's path at a time inserted or removed in place.
