@@ -1,9 +1,10 @@
 """Benchmark of the compiled SFIPP-ST leg search (kernels/sfipp.py) against the reference.
 
-Legs: the outbound leg of each UAV exactly as :func:`dtapp.roundtrip.plan_roundtrip` asks
-for it at the first take-off candidate (``t_init``; on the ground at the hub, deadline and
-endurance limits as the roundtrip sets them), captured by a planner that records the request
-and stops the roundtrip. No soft obstacles (hard constraints only).
+Without traffic. Legs: the outbound leg of each UAV exactly as
+:func:`dtapp.roundtrip.plan_roundtrip` asks for it at the first take-off candidate
+(``t_init``; on the ground at the hub, deadline and endurance limits as the roundtrip sets
+them), captured by a planner that records the request and stops the roundtrip; no soft
+obstacles.
 
 - ``mcs``: ``dtapp generate mcs --agents 100 --seed 1`` (100 x 100 x 10, 5% obstacles),
   every UAV's outbound leg;
@@ -20,6 +21,17 @@ cells, times and counters. Cold numbers come from fresh processes (``--cold-chil
 empty kernel cache ("compile") and again with the cache warm ("warm start"); the scenario and
 its SFI table are built before the clock starts, Taichi's start-up (``ti.init``, before
 anything else) is reported apart.
+
+With traffic (``traffic``, the headline case): on ``mcs``, the 100 UAVs' whole roundtrips
+planned one after another in ``t_init`` order with the kernel, each against the paths of
+those before it (soft obstacles in a :class:`~dtapp.kernels.traffic.TrafficIndex`, each
+path inserted in place once planned), pruning ``directional``, octile heuristic, the default
+``max_traffic_wait`` (120 s). "Warm": the sequence is planned once first (kernels compiled
+or loaded), then ``--repeat`` times more; per UAV the best of those, median/p95/max over the
+UAVs. The same roundtrips planned alone (empty index) give the no-traffic comparison. The
+reference checks the roundtrips of the last ``--ref-legs`` UAVs whose roundtrip expands at
+most ``--ref-max-expansions`` nodes (reference planner, numpy store with the same paths):
+same cells, times, conflicts and counters.
 
     python benchmarks/bench_sfipp.py [--repeat 2] [--ref-legs 6] [--json PATH]
 """
@@ -42,12 +54,16 @@ from typing import Any
 
 import numpy as np
 
+from dtapp.kernels.conflicts import Segments
+from dtapp.kernels.occupancy import SoftObstacles
 from dtapp.kernels.runtime import taichi
+from dtapp.kernels.traffic import TrafficIndex
 from dtapp.legs import LegRequest, LegResult, SearchOptions, SearchSpace
 from dtapp.model import Scenario
 from dtapp.plugin_manager import default_parts
 from dtapp.plugins.pruning import directional, no_pruning
-from dtapp.roundtrip import plan_roundtrip, search_space
+from dtapp.roundtrip import RoundtripResult, plan_roundtrip, search_space
+from dtapp.segments import path_segments
 from dtapp.sfipp import compiled_search, plan_leg_kernel
 from dtapp.sfipp_reference import plan_leg_reference
 
@@ -100,6 +116,7 @@ def percentile(values: list[float], q: float) -> float:
 def same(a: LegResult, b: LegResult) -> bool:
     return (
         a.status == b.status
+        and a.conflicts == b.conflicts
         and (a.expanded, a.generated) == (b.expanded, b.generated)
         and np.array_equal(a.cells, b.cells)
         and np.array_equal(a.times, b.times)
@@ -207,6 +224,161 @@ def bench_map(name: str, repeat: int, ref_legs: int, ref_max_expansions: int) ->
     return out
 
 
+def plan_sequence(
+    s: Scenario, space: SearchSpace, options: SearchOptions, alone: bool = False
+) -> tuple[list[float], list[float], list[RoundtripResult], TrafficIndex]:
+    """Every UAV's roundtrip in ``t_init`` order against the paths before it (``alone``:
+    against none); seconds per roundtrip and per index insertion, the results, the index."""
+    index = TrafficIndex(s.fleet.radius, s.safety_buffer)
+    times, inserts, results = [], [], []
+    for row in np.argsort(s.fleet.t_init, kind="stable").tolist():
+        t = time.perf_counter()
+        result = plan_roundtrip(s, space, row, options, plan_leg_kernel, index)  # type: ignore[arg-type]
+        times.append(time.perf_counter() - t)
+        results.append(result)
+        if result.path is None or alone:
+            continue
+        segments = path_segments(result.path, row, s.grid.voxel_size)
+        t = time.perf_counter()
+        index.insert(row, segments)
+        inserts.append(time.perf_counter() - t)
+    return times, inserts, results, index
+
+
+def spread(values: list[float]) -> dict[str, float]:
+    return {
+        "median_ms": statistics.median(values) * 1e3,
+        "p95_ms": percentile(values, 95) * 1e3,
+        "min_ms": min(values) * 1e3,
+        "max_ms": max(values) * 1e3,
+        "total_ms": sum(values) * 1e3,
+    }
+
+
+def bench_traffic(repeat: int, ref_legs: int, ref_max_expansions: int) -> dict[str, Any]:
+    s = scenario("mcs")
+    space = search_space(s)
+    options = SearchOptions(directional())
+    t = time.perf_counter()
+    plan_sequence(s, space, options)  # compile or load the kernels, allocate
+    first_s = time.perf_counter() - t
+    runs = [plan_sequence(s, space, options) for _ in range(max(1, repeat))]
+    best = np.min(np.array([r[0] for r in runs]), axis=0).tolist()
+    inserts = np.min(np.array([r[1] for r in runs]), axis=0).tolist()
+    results, index = runs[0][2], runs[0][3]
+    for other in runs[1:]:  # deterministic: every run plans the same paths
+        assert all(
+            (a.path is None) == (b.path is None)
+            and (a.path is None or np.array_equal(a.path.times, b.path.times))  # type: ignore[union-attr]
+            for a, b in zip(results, other[2], strict=True)
+        )
+    alone = [plan_sequence(s, space, options, alone=True) for _ in range(max(1, repeat))]
+    alone_best = np.min(np.array([r[0] for r in alone]), axis=0).tolist()
+    conflicts = [r.conflicts for r in results]
+    expanded = [float(r.expanded) for r in results]
+    order = np.argsort(s.fleet.t_init, kind="stable").tolist()
+    delayed = sum(
+        int(r.path is not None and float(r.path.times[0]) > float(s.fleet.t_init[row]))
+        for row, r in zip(order, results, strict=True)
+    )
+    reference = traffic_reference(s, space, options, index, results, ref_legs, ref_max_expansions)
+    out = {
+        "uavs": len(results),
+        "planned": sum(r.path is not None for r in results),
+        "segments": index.n_seg - index.n_dead,
+        "roundtrip": spread(best),
+        "roundtrip_alone": spread(alone_best),
+        "insert": spread(inserts),
+        "first_sequence_s": first_s,
+        "expanded_median": statistics.median(expanded),
+        "expanded_p95": percentile(expanded, 95),
+        "expanded_total": sum(expanded),
+        "expanded_alone_total": sum(float(r.expanded) for r in alone[0][2]),
+        "conflicts_total": sum(conflicts),
+        "uavs_with_conflicts": sum(c > 0 for c in conflicts),
+        "ground_delayed_takeoffs": delayed,
+        "reference": reference,
+    }
+    r, a = out["roundtrip"], out["roundtrip_alone"]
+    print(
+        f"traffic mcs: {out['planned']}/{out['uavs']} roundtrips in t_init order against the"
+        f" paths before them: median {r['median_ms']:.2f} ms, p95 {r['p95_ms']:.1f}, max"
+        f" {r['max_ms']:.0f} (alone: median {a['median_ms']:.2f} ms); expanded median"
+        f" {out['expanded_median']:.0f}; conflicts {out['conflicts_total']} on"
+        f" {out['uavs_with_conflicts']} UAVs; {delayed} take-offs delayed; insert median"
+        f" {out['insert']['median_ms'] * 1e3:.0f} us; reference: {reference['legs']} legs,"
+        f" identical: {reference['identical']}",
+        flush=True,
+    )
+    return out
+
+
+def traffic_reference(
+    s: Scenario,
+    space: SearchSpace,
+    options: SearchOptions,
+    index: TrafficIndex,
+    results: list[RoundtripResult],
+    ref_legs: int,
+    ref_max_expansions: int,
+) -> dict[str, Any]:
+    """Re-plan the roundtrips of the last ``ref_legs`` UAVs (in ``t_init`` order) that expand
+    at most ``ref_max_expansions`` nodes, kernel and reference leg by leg, against the same
+    paths before them."""
+    order = np.argsort(s.fleet.t_init, kind="stable").tolist()
+    position = {row: i for i, row in enumerate(order)}
+    chosen = [
+        row
+        for row, r in zip(order, results, strict=True)
+        if r.path is not None and r.expanded <= ref_max_expansions
+    ][-ref_legs:]
+    legs, agree, ref_times, kernel_times = 0, True, [], []
+    for row in chosen:
+        before = [r for r in order[: position[row]] if r in index.rows()]
+        soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
+        mine = TrafficIndex(s.fleet.radius, s.safety_buffer)
+        for other in before:
+            segments: Segments = index._segments_of(other)
+            soft.insert(other, segments)
+            mine.insert(other, segments)
+
+        def both(
+            space: SearchSpace,
+            request: LegRequest,
+            options: SearchOptions,
+            _: Any,
+            row: int,
+            soft: SoftObstacles = soft,
+            mine: TrafficIndex = mine,
+        ) -> LegResult:
+            nonlocal legs, agree
+            t = time.perf_counter()
+            kernel = plan_leg_kernel(space, request, options, mine, row)
+            kernel_times.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            reference = plan_leg_reference(space, request, options, soft, row)
+            ref_times.append(time.perf_counter() - t)
+            legs += 1
+            agree &= same(kernel, reference)
+            return kernel
+
+        plan_roundtrip(s, space, row, options, both)
+    return {
+        "uavs": len(chosen),
+        "legs": legs,
+        "median_ms": statistics.median(ref_times) * 1e3 if ref_times else float("nan"),
+        "kernel_median_ms_same_legs": (
+            statistics.median(kernel_times) * 1e3 if kernel_times else float("nan")
+        ),
+        "speedup_median": (
+            statistics.median(r / k for r, k in zip(ref_times, kernel_times, strict=True))
+            if ref_times
+            else float("nan")
+        ),
+        "identical": agree,
+    }
+
+
 def cold_child() -> None:
     """One fresh process: Taichi start-up, then the first leg (compile or cache load)."""
     t = time.perf_counter()
@@ -221,7 +393,28 @@ def cold_child() -> None:
     t = time.perf_counter()
     plan_leg_kernel(space, legs[0], SearchOptions(directional()))
     second_s = time.perf_counter() - t
-    print(json.dumps({"taichi_start_s": start_s, "first_leg_s": first_s, "warm_leg_s": second_s}))
+    # the first leg with traffic: another UAV's path in an index (its kernel compiles or loads)
+    index = TrafficIndex(s.fleet.radius, s.safety_buffer)
+    other = plan_roundtrip(s, space, 1, SearchOptions(directional()), plan_leg_kernel).path
+    assert other is not None
+    index.insert(1, path_segments(other, 1, s.grid.voxel_size))
+    t = time.perf_counter()
+    plan_leg_kernel(space, legs[0], SearchOptions(directional()), index, 0)
+    traffic_s = time.perf_counter() - t
+    t = time.perf_counter()
+    plan_leg_kernel(space, legs[0], SearchOptions(directional()), index, 0)
+    traffic_warm_s = time.perf_counter() - t
+    print(
+        json.dumps(
+            {
+                "taichi_start_s": start_s,
+                "first_leg_s": first_s,
+                "warm_leg_s": second_s,
+                "first_traffic_leg_s": traffic_s,
+                "warm_traffic_leg_s": traffic_warm_s,
+            }
+        )
+    )
 
 
 def run_cold(cache: str) -> dict[str, Any]:
@@ -254,7 +447,13 @@ def main() -> None:
     parser.add_argument("--ref-legs", type=int, default=6, help="legs the reference runs")
     parser.add_argument("--ref-max-expansions", type=int, default=20_000)
     parser.add_argument("--cold-repeat", type=int, default=2)
-    parser.add_argument("--map", choices=[*MAPS, "all"], default="all")
+    parser.add_argument(
+        "--traffic-ref-expansions",
+        type=int,
+        default=1_000,
+        help="largest roundtrip (expansions) the reference re-plans in the traffic case",
+    )
+    parser.add_argument("--map", choices=[*MAPS, "traffic", "all"], default="all")
     parser.add_argument("--json", type=Path, default=None, help="also write the results here")
     parser.add_argument("--cold-child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -276,13 +475,17 @@ def main() -> None:
     c = compile_runs[0]
     firsts = ", ".join(f"{w['first_leg_s']:.2f}" for w in warm_runs)
     starts = ", ".join(f"{w['taichi_start_s']:.2f}" for w in warm_runs)
+    traffic_firsts = ", ".join(f"{w['first_traffic_leg_s']:.2f}" for w in warm_runs)
     print(
-        f"cold: empty kernel cache: first leg {c['first_leg_s']:.2f} s"
-        f" (Taichi start-up {c['taichi_start_s']:.2f} s, apart); cache warm: first leg"
-        f" {firsts} s (start-up {starts} s)",
+        f"cold: empty kernel cache: first leg {c['first_leg_s']:.2f} s, first traffic leg"
+        f" {c['first_traffic_leg_s']:.2f} s (Taichi start-up {c['taichi_start_s']:.2f} s,"
+        f" apart); cache warm: first leg {firsts} s, first traffic leg {traffic_firsts} s"
+        f" (start-up {starts} s)",
         flush=True,
     )
-    for name in MAPS if args.map == "all" else (args.map,):
+    if args.map in ("all", "traffic"):
+        report["traffic"] = bench_traffic(args.repeat, args.ref_legs, args.traffic_ref_expansions)
+    for name in MAPS if args.map == "all" else (args.map,) if args.map in MAPS else ():
         report[name] = bench_map(name, args.repeat, args.ref_legs, args.ref_max_expansions)
     if args.json is not None:
         args.json.write_text(json.dumps(report, indent=2) + "\n")

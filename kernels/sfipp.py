@@ -2,19 +2,43 @@
 
 The specification is the pure-Python :func:`dtapp.sfipp_reference.plan_leg_reference`; this
 module is the same search, operation for operation, so that both return the same path with
-the same times bit for bit and the same expanded/generated counters (the differential tests
-in ``tests/test_sfipp_kernel.py`` hold it to that). Read the reference's docstring for the
-semantics: midpoint occupancy, waiting by departing later, the ``(tier, c, f, -g, seq)``
-order, dominance, the ``fallback``/``defer`` policies of Algorithm 2 (the pruning rule is a
-27 x 26 table), the deadline/endurance limits and ``on_ground`` take-off.
+the same times bit for bit, the same conflict count and the same expanded/generated counters
+(the differential tests in ``tests/test_sfipp_kernel.py`` hold it to that), with and without
+soft obstacles. Read the reference's docstring for the semantics: midpoint occupancy, waiting
+by departing later (also to let traffic pass), soft conflicts ``c``, the ``(tier, c, f, -g,
+seq)`` order, dominance with conflict buckets and ``free_until`` windows, ground delays, the
+``fallback``/``defer`` policies of Algorithm 2 (the pruning rule is a 27 x 26 table), the
+deadline/endurance limits and ``on_ground`` take-off.
 
-**Hard constraints only.** Soft obstacles (other UAVs' paths) are not in this kernel yet:
-every conflict count ``c`` is 0, so the order is ``(tier, f, -g, seq)``, the reference's
-conflict buckets collapse to one and its dominance labels ``(g, free_until)`` to
-``free_until = inf``. Dominance is then exactly: a new node of state ``k`` is dropped when a
-node of ``k`` was pushed or expanded no later (``best[k] <= g``), a popped node is skipped
-when a node of ``k`` was expanded no later; the expanded arrivals of a state only decrease,
-so the last one stands for the reference's four remembered ones.
+Two kernels, one launch per leg either way; :meth:`CompiledSearch.plan` picks one per call:
+
+- **No traffic** (no :class:`~dtapp.kernels.traffic.TrafficIndex`, or one without a living
+  segment; the reference's ``_Traffic`` is then empty too): every ``c`` is 0, the order is
+  ``(tier, f, -g, seq)``, the buckets collapse to one and every ``free_until`` is ``inf``.
+  Dominance is then exactly: a new node of state ``k`` is dropped when a node of ``k`` was
+  pushed or expanded no later (``best[k] <= g``), a popped node is skipped when a node of
+  ``k`` was expanded no later; the expanded arrivals of a state only decrease, so the last
+  one stands for the reference's four remembered ones. Per state: ``mark[k] = (pushed,
+  expanded)`` generation stamps and ``label[k] = (best pushed arrival, last expanded
+  arrival)``.
+- **Traffic**: the queries are :func:`~dtapp.kernels.traffic.traffic_funcs`' (bit-identical
+  to the reference's ``_Traffic``), on the index's arrays passed to the kernel. Each try
+  of a move (the earliest departure, then the ground take-off candidates from ``exits``)
+  counts the UAVs its transition meets with a fresh ``mark`` stamp, and the handover wait at
+  the goal counts with the *same* stamp, so that the union is counted; a try that conflicts
+  is also pushed at its ``free_departure``. The stamps continue above the largest mark left
+  in the index (``mark.max()``), and the kernel clears the marks and restarts at 1 near the
+  i32 limit. Labels: a state touched in this search gets a *slot* (``mark[k] = (generation,
+  -1 - slot)``, negative so that the no-traffic kernel never mistakes it for a stamp), and a
+  slot holds per bucket ``0..3`` a row (``tslot``): the best open node's ``(g, free_until)``
+  and up to four closed labels ``(g, free_until)``, replaced round robin by the global
+  expansion count, exactly as the reference's ``open_best`` and ``closed``. Slots come from a
+  pool sized to the search (it doubles on demand, like the node pool), so memory follows
+  the states touched, not the grid. ``free_until`` is computed lazily, when a dominance test
+  first needs it (it lies in ``[g, g + max_traffic_wait]``, so most tests are decided by
+  ``g`` alone); it is a pure function of the voxel and ``g``, so the result is the
+  reference's, and about half the queries are saved. Heap keys pack ``tier << 30 | c`` into
+  one i32 (``c`` saturates at ``2**30 - 1``).
 
 Layout. A state is a (voxel, safe interval) pair, identified by the *global* interval index
 ``k`` of the :class:`~dtapp.kernels.sfi.SafeIntervals` CSR table (``k`` in
@@ -22,34 +46,42 @@ Layout. A state is a (voxel, safe interval) pair, identified by the *global* int
 UAV's hub and delivery) have the single interval ``[0, inf)`` instead of their row of the
 table; exempt voxel ``i`` of the request is state ``K + i`` (``K`` = number of intervals), and
 a start voxel that is neither exempt nor has an interval gets the spare state ``K + E - 1``
-(``E`` extra slots). Per-state arrays, ``mark[k] = (pushed, expanded)`` generation stamps and
-``label[k] = (best pushed arrival, last expanded arrival)``, are allocated once per
-:class:`CompiledSearch` and never cleared: a label counts in this search only if its stamp
-equals the current generation. The node pool (flat voxel, state, parent; arrival, departure
-from the parent, end of the node's interval, take-off time) and the binary min-heap of
-entries ``(tier, f, g, seq, node)`` have fixed capacities; a search that would exceed one
-stops, that capacity doubles, and the search runs again (deterministic: same result).
+(``E`` extra slots). The per-state arrays are allocated once per :class:`CompiledSearch` and
+never cleared: an entry counts in this search only if its stamp equals the current
+generation. The node pool (flat voxel, state, parent; arrival, departure from the parent,
+end of the node's interval, take-off time) and the binary min-heap of entries ``(tier[, c],
+f, g, seq, node)`` have fixed capacities; a search that would exceed one stops, that
+capacity doubles, and the search runs again (deterministic: same result).
 
 The whole best-first loop runs inside one kernel launch: ``ti.loop_config(serialize=True)``
 over a one-trip outer loop, heap push/pop as ``ti.func``. Per expansion the 27-bit mask of
 free voxels in the 3x3x3 block is read once; move ``j`` is passable when every voxel of
 ``need[j]`` is free (the target alone with corner cutting, the 8 corners of the move's
 bounding box without, as the reference). Scalars, tables and results travel in two small
-vectors (``ints``, ``floats``): each ndarray argument costs about 20 us of launch time. The
-kernel writes the goal-to-start chain of node ids; numpy turns it into rows (hover rows where
-a departure is later than the previous row), vectorised.
+vectors (``ints``, ``floats``): each ndarray argument costs about 16-20 us of launch time
+(13 for the plain kernel, 21 with traffic). The kernel writes the goal-to-start chain of node
+ids; numpy turns it into rows (hover rows where a departure is later than the previous row),
+vectorised.
 
 Exactness: durations come from the caller (the validator's formula), the heuristic uses
 ``heuristic_time``'s operation order, and the "depart one ulp later" rounding loop is
 ``math.nextafter(td, inf)`` done on the bits. Taichi runs with f64 and without fast-math
 (:mod:`dtapp.kernels.runtime`); Taichi's ``and`` does not short-circuit, so bounds checks
-are nested ``if``s.
+are nested ``if``s. One known limit is the index's: a ``free_departure`` query that meets
+more than ``WINDOWS`` (1024) move windows answers "no free departure" where the reference
+would find one (:mod:`dtapp.kernels.traffic`).
+
+Compile time: with every query inlined, Taichi's own IR optimisations make the traffic kernel
+take about 90 s to compile; it is compiled without them (see :func:`_light_optimization`),
+in about 4 s, and loads from the offline cache in about 1.5 s (the no-traffic kernel: 0.3 s).
 """
 
+import contextlib
 import functools
 import itertools
 import math
 import threading
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
@@ -57,6 +89,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dtapp.kernels.runtime import compile_kernel, taichi
+from dtapp.kernels.traffic import EXITS, WINDOWS, TrafficIndex, traffic_funcs
 
 # Kernel parameters are annotated with these for mypy; compile_kernel turns them into Taichi types.
 F64_1 = Annotated[NDArray[np.float64], "f64", 1]
@@ -86,22 +119,43 @@ _OCTILE_B = math.sqrt(2.0) - 1.0
 # move durations.
 (
     _I_NX, _I_NY, _I_NZ, _I_NEX, _I_BASE, _I_START, _I_START_STATE, _I_GOAL, _I_POLICY,
-    _I_HEUR, _I_GEN, _I_CAP, _I_HCAP, _I_MAXEXP, _I_ON_GROUND,
-) = range(15)  # fmt: skip
-_I_OUT = 16  # results: status, expanded, generated, path length, pruned by deadline/endurance
+    _I_HEUR, _I_GEN, _I_CAP, _I_HCAP, _I_MAXEXP, _I_ON_GROUND, _I_SELF, _I_STAMP, _I_NMARK,
+    _I_SCAP,
+) = range(19)  # fmt: skip
+_I_OUT = 20  # results: status, expanded, generated, path length, pruned by deadline/endurance,
+# conflicts of the path, last stamp used
 _O_STATUS, _O_EXPANDED, _O_GENERATED, _O_PATHLEN, _O_DEADLINE, _O_ENDURANCE = range(6)
-_I_KEEP = 24  # 27 sectors
+_O_CONFLICTS, _O_STAMP = 6, 7
+_I_KEEP = _I_OUT + 8  # 27 sectors
 _I_NEED = _I_KEEP + 27  # 26 moves
 _I_EXEMPT = _I_NEED + 26  # n_ex voxels
 (
     _F_DEPART, _F_VS, _F_SPEED, _F_DMIN, _F_DEADLINE, _F_ENDURANCE, _F_BUDGET, _F_CA, _F_CB,
-) = range(9)  # fmt: skip
-_F_DUR = 16  # 26 move durations
+    _F_HORIZON, _F_GOAL_WAIT, _F_RADIUS,
+) = range(12)  # fmt: skip
+_F_PR = 12  # traffic grid: cell, bucket, slot mask, reach of the others, safety buffer
+_F_DUR = 24  # 26 move durations
 _F_LEN = _F_DUR + 26
 
-_EXHAUSTED, _FOUND, _FULL_NODES, _FULL_HEAP = 0, 1, 2, 3
+_EXHAUSTED, _FOUND, _FULL_NODES, _FULL_HEAP, _FULL_SLOTS = 0, 1, 2, 3, 4
 
 _INDEX_LIMIT = (1 << 31) - 1
+_C_SHIFT = 30
+"""Heap keys are ``tier << 30 | c`` (one i32 orders by tier, then conflicts)."""
+_C_MAX = (1 << _C_SHIFT) - 1
+"""Conflict counts saturate here (never reached: it would take a billion meetings)."""
+BUCKETS = 4
+"""Conflict buckets of the dominance test (``dtapp.sfipp_reference.BUCKETS``)."""
+CLOSED_LABELS = 4
+"""Expanded arrivals remembered per (state, bucket) (``dtapp.sfipp_reference``)."""
+_S_OPEN_G, _S_OPEN_U, _S_LAB_G = 0, 1, 2
+_S_LAB_U = _S_LAB_G + CLOSED_LABELS
+_S_COUNT = _S_LAB_U + CLOSED_LABELS
+_SLOT_COLS = _S_COUNT + 1
+"""Per (state, bucket) label row: the best open node's ``(g, free_until)``, the closed
+labels' ``g`` then ``free_until`` values, the number of closed labels (``free_until`` NaN
+while not yet computed)."""
+_STAMP_LIMIT = (1 << 31) - 2
 _MIN_CAPACITY = 1 << 14
 _MAX_INITIAL_CAPACITY = 1 << 20
 
@@ -121,11 +175,13 @@ def _need_masks(corner_cutting: bool) -> NDArray[np.int64]:
 @dataclass(frozen=True)
 class _Kernels:
     search: Any
+    search_traffic: Any
 
 
 @functools.cache
 def _kernels() -> _Kernels:
     ti = taichi()
+    fn = traffic_funcs()
 
     def less(t1: int, f1: float, g1: float, s1: int, t2: int, f2: float, g2: float, s2: int) -> Any:
         # (t1, f1, -g1, s1) < (t2, f2, -g2, s2), as Python compares tuples.
@@ -237,6 +293,45 @@ def _kernels() -> _Kernels:
     next_up_f = compile_kernel(next_up, "func")
     sign_f = compile_kernel(sign, "func")
 
+    def moves_of(
+        free: U8_1, ints: I64_1, cf: int, cx: int, cy: int, cz: int, nx: int, ny: int, nz: int,
+        gx: int, gy: int, gz: int, goal_f: int, tier: int, policy: int,
+    ) -> Any:  # fmt: skip
+        # (moves to relax, valid, promising) as 26-bit masks: Algorithm 2 for this node.
+        nyz = ny * nz
+        # Free voxels of the 3x3x3 block around the node, bit 9(dx+1) + 3(dy+1) + dz+1.
+        block = 0
+        for q in range(27):
+            x = cx + q // 9 - 1
+            y = cy + (q // 3) % 3 - 1
+            z = cz + q % 3 - 1
+            # nested: Taichi's `and` does not short-circuit (no out-of-bounds read)
+            if x >= 0 and x < nx and y >= 0 and y < ny and z >= 0 and z < nz:  # noqa: SIM102
+                if free[(x * ny + y) * nz + z] != 0:
+                    block |= 1 << q
+        sector = (sign_f(gx - cx) + 1) * 9 + (sign_f(gy - cy) + 1) * 3 + sign_f(gz - cz) + 1
+        valid = 0
+        promising = 0
+        keep = ti.cast(ints[_I_KEEP + sector], ti.i32)
+        for j in range(26):
+            need = ti.cast(ints[_I_NEED + j], ti.i32)
+            if (block & need) == need:
+                valid |= 1 << j
+                q = j
+                if j >= 13:
+                    q = j + 1
+                tf = cf + (q // 9 - 1) * nyz + ((q // 3) % 3 - 1) * nz + (q % 3 - 1)
+                if ((keep >> j) & 1) != 0 or tf == goal_f:
+                    promising |= 1 << j
+        moves = promising
+        if tier == 1:
+            moves = valid & ~promising
+        elif policy == 0 and promising == 0:
+            moves = valid
+        return ti.Vector([moves, valid, promising], dt=ti.i32)
+
+    moves_f = compile_kernel(moves_of, "func")
+
     def search(
         free: U8_1,
         offsets: I64_1,
@@ -333,35 +428,10 @@ def _kernels() -> _Kernels:
                 cx = cf // nyz
                 cy = (cf // nz) % ny
                 cz = cf % nz
-                # Free voxels of the 3x3x3 block around the node, bit 9(dx+1) + 3(dy+1) + dz+1.
-                block = 0
-                for q in range(27):
-                    x = cx + q // 9 - 1
-                    y = cy + (q // 3) % 3 - 1
-                    z = cz + q % 3 - 1
-                    # nested: Taichi's `and` does not short-circuit (no out-of-bounds read)
-                    if x >= 0 and x < nx and y >= 0 and y < ny and z >= 0 and z < nz:  # noqa: SIM102
-                        if free[(x * ny + y) * nz + z] != 0:
-                            block |= 1 << q
-                sector = (sign_f(gx - cx) + 1) * 9 + (sign_f(gy - cy) + 1) * 3 + sign_f(gz - cz) + 1
-                valid = 0
-                promising = 0
-                keep = ti.cast(ints[_I_KEEP + sector], ti.i32)
-                for j in range(26):
-                    need = ti.cast(ints[_I_NEED + j], ti.i32)
-                    if (block & need) == need:
-                        valid |= 1 << j
-                        q = j
-                        if j >= 13:
-                            q = j + 1
-                        tf = cf + (q // 9 - 1) * nyz + ((q // 3) % 3 - 1) * nz + (q % 3 - 1)
-                        if ((keep >> j) & 1) != 0 or tf == goal_f:
-                            promising |= 1 << j
-                moves = promising
-                if tier == 1:
-                    moves = valid & ~promising
-                elif policy == 0 and promising == 0:
-                    moves = valid
+                mv = moves_f(
+                    free, ints, cf, cx, cy, cz, nx, ny, nz, gx, gy, gz, goal_f, tier, policy
+                )
+                moves = mv[0]
                 for j in range(26):
                     if ((moves >> j) & 1) == 0:
                         continue
@@ -434,7 +504,7 @@ def _kernels() -> _Kernels:
                         seq += 1
                         size = push_f(heap_i, heap_f, size, 0, f2, g2, seq, n_nodes)
                         n_nodes += 1
-                if tier == 0 and policy == 1 and promising != valid:
+                if tier == 0 and policy == 1 and mv[2] != mv[1]:
                     if size >= hcap:
                         status = _FULL_HEAP
                     elif status == _EXHAUSTED:
@@ -456,7 +526,415 @@ def _kernels() -> _Kernels:
             ints[_I_OUT + _O_DEADLINE] = pruned_deadline
             ints[_I_OUT + _O_ENDURANCE] = pruned_endurance
 
-    return _Kernels(search=compile_kernel(search, "kernel"))
+    def next_stamp(tmark: I32_1, stamp: int, n_mark: int) -> Any:
+        # A fresh distinct-UAV stamp; near the i32 limit the marks are cleared and it restarts.
+        r = stamp + 1
+        if r >= _STAMP_LIMIT:
+            for i in range(n_mark):
+                tmark[i] = 0
+            r = 1
+        return r
+
+    def dominated(
+        mark: I32_2, tslot: F64_2, st: int, bucket: int, g: float, gen: int, with_open: int,
+        seg_f: F64_2, seg_i: I32_2, ent: I32_2, head: I32_1, radius: F64_1, pr: Any,
+        me_row: int, me_r: float, p: Any, horizon: float,
+    ) -> Any:  # fmt: skip
+        # dtapp.sfipp_reference's dominated(): over buckets 0..bucket of state st (voxel at
+        # p), a closed label (g1, until) with g <= until, or (with_open) the best open node's
+        # with g1 <= g <= until. Without a slot in this generation the state has no label.
+        # A label's until = free_until(p, g1, horizon) is computed on the first test that
+        # needs it and kept (NaN: not yet): it lies in [g1, g1 + horizon] (horizon >= 0), so
+        # g <= g1 and g > g1 + horizon decide alone. The on-ground root's until is inf.
+        r = 0
+        if mark[st, 0] == gen:
+            base = (-1 - mark[st, 1]) * BUCKETS
+            bounded = horizon >= 0.0
+            b = 0
+            while b <= bucket and r == 0:
+                row = base + b
+                count = ti.cast(tslot[row, _S_COUNT], ti.i32)
+                lab = 0
+                while lab <= CLOSED_LABELS and r == 0:  # CLOSED_LABELS: the open node
+                    col = -1
+                    g1 = 0.0
+                    if lab < count:
+                        col = _S_LAB_U + lab
+                        g1 = tslot[row, _S_LAB_G + lab]
+                    elif lab == CLOSED_LABELS and with_open != 0:  # noqa: SIM102
+                        if tslot[row, _S_OPEN_G] <= g:
+                            col = _S_OPEN_U
+                            g1 = tslot[row, _S_OPEN_G]
+                    if col >= 0:
+                        until = tslot[row, col]
+                        if not ti.math.isnan(until):
+                            if g <= until:
+                                r = 1
+                        elif bounded and g <= g1:
+                            r = 1
+                        elif not (bounded and g > g1 + horizon):
+                            until = fn.free_until(seg_f, seg_i, ent, head, radius, pr, me_row,
+                                                  me_r, p, g1, horizon)  # fmt: skip
+                            tslot[row, col] = until
+                            if g <= until:
+                                r = 1
+                    lab += 1
+                b += 1
+        return r
+
+    def slot_row(mark: I32_2, tslot: F64_2, st: int, gen: int, n_slots: int) -> Any:
+        # First label row of state st's slot; allocates slot n_slots (the caller checked the
+        # capacity and counts it) when st has none in this generation.
+        if mark[st, 0] != gen:
+            mark[st, 0] = gen
+            mark[st, 1] = -1 - n_slots  # negative: never equal to a generation stamp
+            for b in range(BUCKETS):
+                row = n_slots * BUCKETS + b
+                tslot[row, _S_OPEN_G] = ti.math.inf  # no open node: g1 <= g never holds
+                tslot[row, _S_COUNT] = 0.0
+        return (-1 - mark[st, 1]) * BUCKETS
+
+    stamp_f = compile_kernel(next_stamp, "func")
+    dominated_f = compile_kernel(dominated, "func")
+    slot_row_f = compile_kernel(slot_row, "func")
+
+    def search_traffic(
+        free: U8_1,
+        offsets: I64_1,
+        starts: F64_1,
+        ends: F64_1,
+        ints: I64_1,
+        floats: F64_1,
+        mark: I32_2,
+        tslot: F64_2,
+        node_i: I32_2,
+        node_f: F64_2,
+        heap_i: I32_2,
+        heap_f: F64_2,
+        path: I32_1,
+        seg_f: F64_2,
+        seg_i: I32_2,
+        ent: I32_2,
+        head: I32_1,
+        radius: F64_1,
+        tmark: I32_1,
+        win: F64_2,
+        exo: F64_1,
+    ) -> None:
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            nx = ti.cast(ints[_I_NX], ti.i32)
+            ny = ti.cast(ints[_I_NY], ti.i32)
+            nz = ti.cast(ints[_I_NZ], ti.i32)
+            n_ex = ti.cast(ints[_I_NEX], ti.i32)
+            base_ex = ti.cast(ints[_I_BASE], ti.i32)
+            start_f = ti.cast(ints[_I_START], ti.i32)
+            start_state = ti.cast(ints[_I_START_STATE], ti.i32)
+            goal_f = ti.cast(ints[_I_GOAL], ti.i32)
+            policy = ti.cast(ints[_I_POLICY], ti.i32)
+            kind = ti.cast(ints[_I_HEUR], ti.i32)
+            gen = ti.cast(ints[_I_GEN], ti.i32)
+            cap = ti.cast(ints[_I_CAP], ti.i32)
+            hcap = ti.cast(ints[_I_HCAP], ti.i32)
+            scap = ti.cast(ints[_I_SCAP], ti.i32)
+            max_exp = ints[_I_MAXEXP]
+            on_ground = ti.cast(ints[_I_ON_GROUND], ti.i32)
+            me_row = ti.cast(ints[_I_SELF], ti.i32)
+            stamp = ti.cast(ints[_I_STAMP], ti.i32)
+            n_mark = ti.cast(ints[_I_NMARK], ti.i32)
+            depart = floats[_F_DEPART]
+            vs = floats[_F_VS]
+            speed = floats[_F_SPEED]
+            d_min = floats[_F_DMIN]
+            deadline = floats[_F_DEADLINE]
+            endurance = floats[_F_ENDURANCE]
+            budget = floats[_F_BUDGET]
+            ca = floats[_F_CA]
+            cb = floats[_F_CB]
+            horizon = floats[_F_HORIZON]
+            goal_wait = floats[_F_GOAL_WAIT]
+            me_r = floats[_F_RADIUS]
+            pr = ti.Vector([
+                floats[_F_PR], floats[_F_PR + 1], floats[_F_PR + 2], floats[_F_PR + 3],
+                floats[_F_PR + 4],
+            ])  # fmt: skip
+            nyz = ny * nz
+            gx = goal_f // nyz
+            gy = (goal_f // nz) % ny
+            gz = goal_f % nz
+
+            node_i[0, 0] = start_f
+            node_i[0, 1] = start_state
+            node_i[0, 2] = -1
+            node_f[0, 0] = depart
+            node_f[0, 1] = depart
+            node_f[0, 2] = ti.math.inf
+            node_f[0, 3] = depart  # take-off time; -inf: still on the ground
+            if on_ground != 0:
+                node_f[0, 3] = -ti.math.inf
+            sx = start_f // nyz
+            sy = (start_f // nz) % ny
+            sz = start_f % nz
+            n_nodes = 1
+            n_slots = 0
+            seq = 0
+            h0 = heur_f(sx, sy, sz, gx, gy, gz, kind, ca, cb, vs, speed)
+            size = push_f(heap_i, heap_f, 0, 0, depart + h0, depart, 0, 0)
+            expanded = ti.cast(0, ti.i64)
+            status = _EXHAUSTED
+            goal_node = -1
+            goal_c = 0
+            pruned_deadline = 0
+            pruned_endurance = 0
+
+            while size > 0 and status == _EXHAUSTED:
+                key = heap_i[0, 0]
+                tier = key >> _C_SHIFT
+                cn = key & _C_MAX
+                n = heap_i[0, 2]
+                size = pop_f(heap_i, heap_f, size)
+                cf = node_i[n, 0]
+                g = node_f[n, 0]
+                i_end = node_f[n, 2]
+                takeoff = node_f[n, 3]
+                cx = cf // nyz
+                cy = (cf // nz) % ny
+                cz = cf % nz
+                here = ti.Vector([ti.cast(cx, ti.f64) * vs, ti.cast(cy, ti.f64) * vs,
+                                  ti.cast(cz, ti.f64) * vs])  # fmt: skip
+                go = 1
+                if tier == 0:
+                    st = node_i[n, 1]
+                    bucket = ti.min(cn, BUCKETS - 1)
+                    if dominated_f(mark, tslot, st, bucket, g, gen, 0, seg_f, seg_i, ent, head,
+                                   radius, pr, me_row, me_r, here, horizon) != 0:  # fmt: skip
+                        go = 0
+                    elif mark[st, 0] != gen and n_slots >= scap:
+                        status = _FULL_SLOTS
+                        go = 0
+                    else:
+                        if mark[st, 0] != gen:
+                            n_slots += 1
+                            slot_row_f(mark, tslot, st, gen, n_slots - 1)
+                        row = slot_row_f(mark, tslot, st, gen, n_slots) + bucket
+                        # the closed label (g, free_until): on the ground the wait meets
+                        # nobody; the open node's value if it is this node; else computed
+                        # when first needed
+                        until = ti.math.nan
+                        if takeoff == -ti.math.inf:
+                            until = ti.math.inf
+                        elif tslot[row, _S_OPEN_G] == g:
+                            until = tslot[row, _S_OPEN_U]
+                        # remember it, round robin over the last CLOSED_LABELS
+                        count = ti.cast(tslot[row, _S_COUNT], ti.i32)
+                        lab = ti.cast(expanded % CLOSED_LABELS, ti.i32)
+                        if count < CLOSED_LABELS:
+                            lab = count
+                            tslot[row, _S_COUNT] = ti.cast(count + 1, ti.f64)
+                        tslot[row, _S_LAB_G + lab] = g
+                        tslot[row, _S_LAB_U + lab] = until
+                        expanded += 1
+                        if cf == goal_f:
+                            status = _FOUND
+                            goal_node = n
+                            goal_c = cn
+                            break
+                        if expanded >= max_exp:
+                            break
+                if go == 0:
+                    continue
+                mv = moves_f(
+                    free, ints, cf, cx, cy, cz, nx, ny, nz, gx, gy, gz, goal_f, tier, policy
+                )
+                moves = mv[0]
+                hover = 1  # airborne at the node (not waiting on the ground)
+                n_ground = 0
+                if takeoff == -ti.math.inf:
+                    hover = 0
+                    # from the ground, also try taking off as each nearby UAV clears the hub
+                    n_ground = fn.exits(seg_f, seg_i, ent, head, radius, pr, me_row, me_r, here,
+                                        g, g + horizon, exo)  # fmt: skip
+                for j in range(26):
+                    if ((moves >> j) & 1) == 0:
+                        continue
+                    q = j
+                    if j >= 13:
+                        q = j + 1
+                    tx = cx + q // 9 - 1
+                    ty = cy + (q // 3) % 3 - 1
+                    tz = cz + q % 3 - 1
+                    tf = (tx * ny + ty) * nz + tz
+                    there = ti.Vector([ti.cast(tx, ti.f64) * vs, ti.cast(ty, ti.f64) * vs,
+                                       ti.cast(tz, ti.f64) * vs])  # fmt: skip
+                    d = floats[_F_DUR + j]
+                    is_goal = tf == goal_f
+                    ex = -1
+                    for e in range(n_ex):
+                        if ex < 0 and ints[_I_EXEMPT + e] == tf:
+                            ex = e
+                    lo = 0
+                    hi = 1
+                    if ex < 0:
+                        lo = ti.cast(offsets[tf], ti.i32)
+                        hi = ti.cast(offsets[tf + 1], ti.i32)
+                    hn = heur_f(tx, ty, tz, gx, gy, gz, kind, ca, cb, vs, speed)
+                    for k in range(lo, hi):
+                        s = 0.0
+                        e_end = ti.math.inf
+                        state = base_ex + ex
+                        if ex < 0:
+                            s = starts[k]
+                            e_end = ends[k]
+                            state = k
+                        td = ti.max(g, s - 0.5 * d)
+                        mid = 0.5 * (td + (td + d))
+                        while mid < s:  # rounding: depart one ulp later
+                            td = next_up_f(td)
+                            mid = 0.5 * (td + (td + d))
+                        if mid > i_end:
+                            continue  # cannot leave v before its interval closes
+                        if not is_goal and e_end < td + d + 0.5 * d_min:
+                            continue  # no time to leave v' again before it closes
+                        x_max = ti.min(i_end - 0.5 * d, td + horizon)
+                        if not is_goal:
+                            x_max = ti.min(x_max, e_end - d - 0.5 * d_min)
+                        # tries: the earliest departure, then the ground take-off candidates
+                        # in (td, x_max]; each that conflicts also at its first free departure
+                        for t in range(n_ground + 1):
+                            xt = td
+                            if t > 0:
+                                xt = exo[t - 1]
+                            if t > 0 and not (td < xt and xt <= x_max):
+                                continue
+                            met = 0
+                            for ph in range(2):
+                                xp = xt
+                                cnt = 0
+                                if ph == 0:
+                                    stamp = stamp_f(tmark, stamp, n_mark)
+                                    met = fn.transition_count(
+                                        seg_f, seg_i, ent, head, radius, tmark, pr, me_row, me_r,
+                                        here, there, g, hover, xt, d, stamp,
+                                    )  # fmt: skip
+                                    cnt = met
+                                else:
+                                    if met == 0:
+                                        break
+                                    xp = fn.free_departure(
+                                        seg_f, seg_i, ent, head, radius, pr, me_row, me_r, here,
+                                        there, g, hover, xt, d, x_max, win,
+                                    )  # fmt: skip
+                                    if not (xp <= x_max and 0.5 * (xp + (xp + d)) <= i_end):
+                                        break
+                                    stamp = stamp_f(tmark, stamp, n_mark)
+                                # push the node departing at xp with cnt newly met UAVs
+                                g2 = xp + d
+                                t0 = takeoff
+                                if t0 == -ti.math.inf:
+                                    t0 = xp
+                                if is_goal:  # the handover wait; the union with the move's
+                                    cnt += fn.hover_count(
+                                        seg_f, seg_i, ent, head, radius, tmark, pr, me_row,
+                                        me_r, there, g2, goal_wait, stamp,
+                                    )  # fmt: skip
+                                c_new = ti.min(cn + cnt, _C_MAX)
+                                f2 = g2 + hn
+                                if f2 > deadline:
+                                    pruned_deadline = 1
+                                    continue
+                                if f2 > ti.min(endurance, t0 + budget):
+                                    pruned_endurance = 1
+                                    continue
+                                bucket = ti.min(c_new, BUCKETS - 1)
+                                if dominated_f(mark, tslot, state, bucket, g2, gen, 1, seg_f,
+                                               seg_i, ent, head, radius, pr, me_row, me_r,
+                                               there, horizon) != 0:  # fmt: skip
+                                    continue
+                                if n_nodes >= cap:
+                                    status = _FULL_NODES
+                                    continue
+                                if size >= hcap:
+                                    status = _FULL_HEAP
+                                    continue
+                                if mark[state, 0] != gen:
+                                    if n_slots >= scap:
+                                        status = _FULL_SLOTS
+                                        continue
+                                    n_slots += 1
+                                    slot_row_f(mark, tslot, state, gen, n_slots - 1)
+                                row = slot_row_f(mark, tslot, state, gen, n_slots) + bucket
+                                if g2 < tslot[row, _S_OPEN_G]:
+                                    tslot[row, _S_OPEN_G] = g2
+                                    tslot[row, _S_OPEN_U] = ti.math.nan  # free_until: when needed
+                                node_i[n_nodes, 0] = tf
+                                node_i[n_nodes, 1] = state
+                                node_i[n_nodes, 2] = n
+                                node_f[n_nodes, 0] = g2
+                                node_f[n_nodes, 1] = xp
+                                node_f[n_nodes, 2] = e_end
+                                node_f[n_nodes, 3] = t0
+                                seq += 1
+                                size = push_f(heap_i, heap_f, size, c_new, f2, g2, seq, n_nodes)
+                                n_nodes += 1
+                if tier == 0 and policy == 1 and mv[2] != mv[1]:
+                    if size >= hcap:
+                        status = _FULL_HEAP
+                    elif status == _EXHAUSTED:
+                        seq += 1
+                        hc = heur_f(cx, cy, cz, gx, gy, gz, kind, ca, cb, vs, speed)
+                        tier1 = (1 << _C_SHIFT) | cn
+                        size = push_f(heap_i, heap_f, size, tier1, g + hc, g, seq, n)
+
+            length = 0
+            if status == _FOUND:
+                m = goal_node
+                while m >= 0:
+                    path[length] = m
+                    length += 1
+                    m = node_i[m, 2]
+            ints[_I_OUT + _O_STATUS] = status
+            ints[_I_OUT + _O_EXPANDED] = expanded
+            ints[_I_OUT + _O_GENERATED] = seq + 1
+            ints[_I_OUT + _O_PATHLEN] = length
+            ints[_I_OUT + _O_DEADLINE] = pruned_deadline
+            ints[_I_OUT + _O_ENDURANCE] = pruned_endurance
+            ints[_I_OUT + _O_CONFLICTS] = goal_c
+            ints[_I_OUT + _O_STAMP] = stamp
+
+    return _Kernels(
+        search=compile_kernel(search, "kernel"),
+        search_traffic=compile_kernel(search_traffic, "kernel"),
+    )
+
+
+_compiled_traffic = False
+_compile_lock = threading.Lock()
+
+
+@contextlib.contextmanager
+def _light_optimization() -> Iterator[None]:
+    """Compile the traffic kernel without Taichi's own "advanced" IR optimisations.
+
+    Those passes (chiefly the control-flow store forwarding) grow superlinearly with the
+    kernel: with every query inlined the traffic kernel takes about 90 s to compile with
+    them, 4 s without; LLVM still optimises the result and the search is as fast (measured
+    on the MCS traffic benchmark). The switch is Taichi's global compile config, so it is
+    flipped only around the launches until the kernel exists (the offline cache keys on
+    the config, so later processes load the same binary).
+    """
+    global _compiled_traffic
+    if _compiled_traffic:
+        yield
+        return
+    with _compile_lock:
+        cfg = taichi().lang.impl.current_cfg()
+        saved = cfg.advanced_optimization
+        cfg.advanced_optimization = False
+        try:
+            yield
+            _compiled_traffic = True
+        finally:
+            cfg.advanced_optimization = saved
 
 
 @dataclass(frozen=True, eq=False)
@@ -470,6 +948,8 @@ class SearchOutcome:
     """``(L,)`` float64 times at the voxel centres."""
     expanded: int
     generated: int
+    conflicts: int = 0
+    """Soft conflicts ``c`` of the path (0 without traffic or unless found)."""
 
 
 class CompiledSearch:
@@ -477,7 +957,9 @@ class CompiledSearch:
 
     Build one per grid (and corner rule) and keep it: the per-state arrays cover every safe
     interval of the grid and are reset by generation stamps, not cleared. One search runs
-    at a time per instance (a lock serialises callers).
+    at a time per instance (a lock serialises callers). Searches with traffic also use a
+    pool of label slots (352 bytes per state touched; it starts at ``capacity / 16`` slots
+    and doubles on demand).
 
     :param free: ``(nx, ny, nz)`` bool, not an obstacle.
     :param offsets: ``(nx ny nz + 1,)`` int64, the SFI table's CSR offsets (flat index
@@ -523,6 +1005,10 @@ class CompiledSearch:
         self._ensure_extra(4)
         if capacity is None:
             capacity = max(_MIN_CAPACITY, min(k // 4, _MAX_INITIAL_CAPACITY))
+        # traffic-only scratch, allocated by the first search with soft obstacles
+        self._tslot = np.zeros((0, _SLOT_COLS), np.float64)
+        self._win = np.zeros((WINDOWS, 2), np.float64)
+        self._exits = np.zeros(EXITS, np.float64)
         self._alloc_nodes(max(1, int(capacity)))
         self._alloc_heap(max(1, int(capacity)))
         self._lock = threading.Lock()
@@ -560,6 +1046,16 @@ class CompiledSearch:
         self._heap_i = np.zeros((cap, 3), np.int32)
         self._heap_f = np.zeros((cap, 2), np.float64)
 
+    @property
+    def slot_capacity(self) -> int:
+        """Current number of (state) label slots for searches with traffic (0 before one)."""
+        return int(self._tslot.shape[0]) // BUCKETS
+
+    def _alloc_slots(self, slots: int) -> None:
+        if slots * BUCKETS > _INDEX_LIMIT:
+            raise MemoryError(f"a search needs more than {_INDEX_LIMIT // BUCKETS} label slots")
+        self._tslot = np.zeros((slots * BUCKETS, _SLOT_COLS), np.float64)
+
     def _next_generation(self) -> int:
         self._gen += 1
         if self._gen >= _INDEX_LIMIT:
@@ -591,6 +1087,11 @@ class CompiledSearch:
         on_ground: bool = False,
         airborne_budget: float = math.inf,
         max_expansions: int = 50_000_000,
+        traffic: TrafficIndex | None = None,
+        self_row: int = -1,
+        radius: float = 0.0,
+        goal_wait: float = 0.0,
+        max_traffic_wait: float = 120.0,
     ) -> SearchOutcome:
         """One leg, from ``start`` at ``depart`` to the first arrival at ``goal``.
 
@@ -604,6 +1105,14 @@ class CompiledSearch:
             endurance limit is then also ``take-off + airborne_budget`` and the rows begin at
             the take-off time.
         :param max_expansions: stop (status from the limits met so far) after this many.
+        :param traffic: the other UAVs' paths (soft obstacles); ``None`` or an index without
+            a living segment searches with hard constraints only (another kernel). Its
+            ``mark`` array is used as scratch: one search at a time per index.
+        :param self_row: this UAV's fleet row (its own segments in ``traffic`` are ignored).
+        :param radius: this UAV's radius.
+        :param goal_wait: seconds hovered at ``goal`` after the arrival (the handover);
+            the UAVs met meanwhile count as conflicts.
+        :param max_traffic_wait: longest wait considered to let traffic pass.
         """
         start_f, goal_f = self._flat(start), self._flat(goal)
         ex_flat = list(dict.fromkeys(self._flat(c) for c in exempt))
@@ -632,7 +1141,16 @@ class CompiledSearch:
         floats[_F_CA] = _OCTILE_A
         floats[_F_CB] = _OCTILE_B
         floats[_F_DUR:] = durations
-        search = _kernels().search
+        busy = traffic is not None and traffic.n_seg > traffic.n_dead
+        if busy:
+            assert traffic is not None
+            cell, bucket, mask, reach = traffic.params()
+            ints[_I_SELF] = self_row
+            ints[_I_NMARK] = len(traffic.mark)
+            floats[_F_HORIZON] = max_traffic_wait
+            floats[_F_GOAL_WAIT] = goal_wait
+            floats[_F_RADIUS] = radius
+            floats[_F_PR : _F_PR + 5] = (cell, bucket, float(mask), reach, traffic.safety_buffer)
         with self._lock:
             self._ensure_extra(len(ex_flat))
             k = self._n_intervals
@@ -643,6 +1161,10 @@ class CompiledSearch:
                 ints[_I_START_STATE] = self._offsets[start_f]  # interval 0, as the reference
             else:
                 ints[_I_START_STATE] = k + self._extra - 1
+            if busy:
+                assert traffic is not None
+                return self._plan_traffic(ints, floats, traffic, on_ground)
+            search = _kernels().search
             while True:
                 ints[_I_GEN] = self._next_generation()
                 ints[_I_CAP] = self.capacity
@@ -659,6 +1181,42 @@ class CompiledSearch:
                     self._alloc_heap(2 * self.heap_capacity)
                 else:
                     return self._outcome(ints[_I_OUT : _I_OUT + 8], on_ground)
+
+    def _plan_traffic(
+        self,
+        ints: NDArray[np.int64],
+        floats: NDArray[np.float64],
+        traffic: TrafficIndex,
+        on_ground: bool,
+    ) -> SearchOutcome:
+        if self.slot_capacity == 0:
+            self._alloc_slots(max(1, self.capacity // 16))
+        search = _kernels().search_traffic
+        seg_f, seg_i, ent, head, radius, mark = traffic.arrays()
+        while True:
+            ints[_I_GEN] = self._next_generation()
+            ints[_I_CAP] = self.capacity
+            ints[_I_HCAP] = self.heap_capacity
+            ints[_I_SCAP] = self.slot_capacity
+            # distinct-UAV stamps: above every mark left by earlier queries (the kernel
+            # clears the marks and restarts when it reaches the i32 limit)
+            ints[_I_STAMP] = int(mark.max())
+            with _light_optimization():
+                search(
+                    self._free, self._offsets, self._starts, self._ends, ints, floats,
+                    self._mark, self._tslot, self._node_i, self._node_f,
+                    self._heap_i, self._heap_f, self._path, seg_f, seg_i, ent, head, radius,
+                    mark, self._win, self._exits,
+                )  # fmt: skip
+            status = int(ints[_I_OUT + _O_STATUS])
+            if status == _FULL_NODES:
+                self._alloc_nodes(2 * self.capacity)
+            elif status == _FULL_HEAP:
+                self._alloc_heap(2 * self.heap_capacity)
+            elif status == _FULL_SLOTS:
+                self._alloc_slots(2 * self.slot_capacity)
+            else:
+                return self._outcome(ints[_I_OUT : _I_OUT + 8], on_ground)
 
     def _outcome(self, out: NDArray[np.int64], on_ground: bool) -> SearchOutcome:
         expanded, generated = int(out[_O_EXPANDED]), int(out[_O_GENERATED])
@@ -696,4 +1254,5 @@ class CompiledSearch:
         row_flat[at[h] - 1] = flat[h - 1]
         row_time[at[h] - 1] = departed[h]
         cells = np.stack(np.unravel_index(row_flat, self.shape), axis=1).astype(np.int64)
-        return SearchOutcome("found", cells, row_time, expanded, generated)
+        conflicts = int(out[_O_CONFLICTS])
+        return SearchOutcome("found", cells, row_time, expanded, generated, conflicts)

@@ -36,7 +36,8 @@ SEG_F = 8
 # entry columns (i32): segment, next entry, time bucket, cell x, cell y
 ENT_I = 5
 WINDOWS = 1024
-"""Most move windows one free-departure query keeps (beyond: no free departure found)."""
+"""Most distinct move windows one free-departure query keeps (beyond: no free departure
+found, where the reference would look further)."""
 EXITS = 8
 """Most ground take-off candidates one query returns (the earliest)."""
 _CELL_LIMIT = float(1 << 30)
@@ -537,12 +538,19 @@ def _build_funcs() -> Any:
                                 latest = ti.min(latest, entry_f(h, g, q0, u, sg[0], sg[1], rho))
                             w = window_f(h, vel, d, q0, u, sg[0], sg[1], rho)
                             if w[0] != 0.0:
-                                if n < WINDOWS:
-                                    win[n, 0] = w[1]
-                                    win[n, 1] = w[2]
-                                    n += 1
-                                else:
-                                    overflow = 1
+                                # a segment is listed in every cell it covers: keep each
+                                # window once, so that WINDOWS bounds distinct windows
+                                dup = 0
+                                for i in range(n):
+                                    if win[i, 0] == w[1] and win[i, 1] == w[2]:
+                                        dup = 1
+                                if dup == 0:
+                                    if n < WINDOWS:
+                                        win[n, 0] = w[1]
+                                        win[n, 1] = w[2]
+                                        n += 1
+                                    else:
+                                        overflow = 1
                         e = ent[e, 1]
         x = x0
         moved = 1

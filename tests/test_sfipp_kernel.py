@@ -14,14 +14,18 @@ from dtapp import parse_scenario
 from dtapp.kernels import sfipp as ksfipp
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import SoftObstacles
+from dtapp.kernels.traffic import TrafficIndex
 from dtapp.legs import LegRequest, LegResult, SearchOptions, SearchSpace, heuristic_time
+from dtapp.model import Scenario, UavPath
 from dtapp.plugins.pruning import directional, directional_paper, no_pruning
 from dtapp.pruning import OFFSETS
-from dtapp.roundtrip import plan_roundtrip, search_space
-from dtapp.sfipp import compiled_search, plan_leg_kernel
+from dtapp.roundtrip import LegPlanner, plan_roundtrip, search_space
+from dtapp.segments import path_segments
+from dtapp.sfipp import compiled_search, plan_leg_kernel, traffic_index
 from dtapp.sfipp_reference import plan_leg_reference
 from tests import builders as b
 from tests.search_helpers import static_distances, validate_alone
+from tests.test_sfipp_traffic import check_all
 
 RULES = (no_pruning, directional, directional_paper)
 Cell = tuple[int, int, int]
@@ -109,6 +113,7 @@ def random_instance(seed: int) -> tuple[SearchSpace, list[tuple[LegRequest, Sear
 
 def assert_same(kernel: LegResult, reference: LegResult, what: str) -> None:
     assert kernel.status == reference.status, what
+    assert kernel.conflicts == reference.conflicts, what
     assert (kernel.expanded, kernel.generated) == (reference.expanded, reference.generated), what
     np.testing.assert_array_equal(kernel.cells, reference.cells, err_msg=what)
     np.testing.assert_allclose(kernel.times, reference.times, rtol=0, atol=1e-9, err_msg=what)
@@ -254,17 +259,384 @@ def test_the_compiled_search_is_cached_per_space() -> None:
     assert compiled_search(space) is compiled_search(space)
 
 
-def test_soft_obstacles_of_other_uavs_are_refused() -> None:
+def test_own_path_is_no_obstacle() -> None:
     obstacles = np.zeros((4, 4, 2), dtype=bool)
     space = search_space(make_scenario(obstacles, True, (0, 0, 0), (3, 3, 1)))
-    request = LegRequest((0, 0, 0), (3, 3, 1), 1.0, 1.0, ((0, 0, 0), (3, 3, 1)))
+    request = LegRequest((0, 0, 0), (3, 3, 1), 1.0, 1.0, ((0, 0, 0), (3, 3, 1)), radius=0.5)
     soft = SoftObstacles(radius=np.array([0.5, 0.5]), safety_buffer=0.0)
     segment = Segments(
         uav=np.array([1]), t0=np.array([0.0]), t1=np.array([9.0]),
         p0=np.zeros((1, 3)), p1=np.ones((1, 3)),
     )  # fmt: skip
     soft.insert(1, segment)
-    own = plan_leg_kernel(space, request, SearchOptions(no_pruning()), soft, 1)
-    assert own.found  # its own path is no obstacle
-    with pytest.raises(NotImplementedError):
-        plan_leg_kernel(space, request, SearchOptions(no_pruning()), soft, 0)
+    options = SearchOptions(no_pruning())
+    own = plan_leg_kernel(space, request, options, soft, 1)
+    assert own.found and own.conflicts == 0  # its own path is no obstacle
+    assert_same(own, plan_leg_reference(space, request, options, soft, 1), "own path")
+    other = plan_leg_kernel(space, request, options, soft, 0)
+    assert_same(other, plan_leg_reference(space, request, options, soft, 0), "other's path")
+    assert other.conflicts == 1  # UAV 1 passes through the start voxel: met, and counted
+
+
+# ----------------------------------------------------------------------------- with traffic
+
+
+def traffic_scenario(seed: int, most: int = 7) -> tuple[Scenario, SearchOptions]:
+    """A small random map and fleet (shared hubs, equal start times: ground delays and
+    conflicts), NFZs, and random search options with a short traffic horizon."""
+    rng = np.random.default_rng(seed)
+    shape = (int(rng.integers(5, 10)), int(rng.integers(5, 10)), int(rng.integers(1, 4)))
+    obstacles = rng.random(shape) < rng.uniform(0.0, 0.2)
+    free_cells = np.argwhere(~obstacles)
+    hubs = pick(rng, free_cells, int(rng.integers(1, 4)))
+    deliveries = pick(rng, free_cells, int(rng.integers(2, 5)))
+    uavs = []
+    for k in range(int(rng.integers(3, most + 1))):
+        hub = hubs[k % len(hubs)]
+        delivery = deliveries[int(rng.integers(len(deliveries)))]
+        if delivery == hub:
+            continue
+        t_init = float(rng.uniform(1, 12)) if rng.random() < 0.7 else 5.0
+        speed = float(rng.uniform(0.8, 2.5))
+        fields: dict[str, Any] = {}
+        if rng.random() < 0.5:  # a tight deadline: waiting for traffic may not fit
+            free_flight = float(np.abs(np.subtract(hub, delivery)).max()) * 1.8 / speed
+            fields["deadline"] = t_init + 2.0 * free_flight + float(rng.uniform(0, 6))
+        uavs.append(
+            b.uav(
+                f"u{k}",
+                hub=hub,
+                delivery=delivery,
+                t_init=t_init,
+                speed=speed,
+                radius=float(rng.uniform(0.3, 1.0)),
+                wait=float(rng.uniform(0, 4)),
+                mission="outbound" if rng.random() < 0.25 else "roundtrip",
+                **fields,
+            )
+        )
+    zones = []
+    for k in range(int(rng.integers(0, 3))):
+        lo = [int(rng.integers(0, n)) for n in shape]
+        hi = [min(n, a + int(rng.integers(1, 4))) for a, n in zip(lo, shape, strict=True)]
+        t0 = float(rng.uniform(0, 25))
+        zones.append(
+            {"id": f"z{k}", "boxes": [[*lo, *hi]], "t_start": t0, "t_end": t0 + rng.uniform(1, 15)}
+        )
+    data = b.scenario(
+        uavs, shape=shape, safety_buffer=float(rng.uniform(0, 0.5)), no_fly_zones=zones
+    )
+    data["grid"]["corner_cutting"] = bool(rng.integers(2))
+    if obstacles.any():
+        data["obstacles"] = {"voxels": np.argwhere(obstacles).tolist()}
+    options = SearchOptions(
+        RULES[int(rng.integers(3))](),
+        "octile" if rng.random() < 0.5 else "euclidean",
+        max_traffic_wait=float(rng.choice([10.0, 30.0])),
+    )
+    return parse_scenario(data), options
+
+
+def plan_in_order(
+    s: Scenario,
+    options: SearchOptions,
+    planner: LegPlanner,
+    store: SoftObstacles | TrafficIndex,
+) -> tuple[dict[int, UavPath], dict[int, int]]:
+    """Prioritized planning in fleet order, each path a soft obstacle for the next; the
+    paths and conflict counts of the UAVs that have one."""
+    space = search_space(s)
+    paths, counts = {}, {}
+    for row in range(len(s.fleet)):
+        result = plan_roundtrip(s, space, row, options, planner, store)  # type: ignore[arg-type]
+        if result.path is not None:
+            store.insert(row, path_segments(result.path, row, s.grid.voxel_size))
+            paths[row] = result.path
+            counts[row] = result.conflicts
+    return paths, counts
+
+
+def test_agrees_with_the_reference_with_traffic() -> None:
+    # every leg of every roundtrip, planned in fleet order with the reference against the
+    # paths before it: on-ground outbound legs (ground delays, handover wait) and airborne
+    # return legs; the kernel gets the same SoftObstacles (mirrored into a TrafficIndex)
+    seen: Counter[str] = Counter()
+    for seed in range(24):
+        s, options = traffic_scenario(seed)
+        space = search_space(s)
+        soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
+
+        def both(
+            space: SearchSpace,
+            request: LegRequest,
+            options: SearchOptions,
+            soft: SoftObstacles | None,
+            row: int,
+            seed: int = seed,
+        ) -> LegResult:
+            reference = plan_leg_reference(space, request, options, soft, row)
+            kernel = plan_leg_kernel(space, request, options, soft, row)
+            assert_same(kernel, reference, f"seed {seed}, UAV {row}: {request}")
+            np.testing.assert_array_equal(kernel.times, reference.times, err_msg=f"seed {seed}")
+            seen["leg"] += 1
+            seen["conflicts"] += int(reference.conflicts > 0)
+            seen["handover"] += int(request.goal_wait > 0)
+            seen["airborne"] += int(not request.on_ground)
+            if reference.found and request.on_ground:
+                seen["ground delay"] += int(reference.times[0] > request.depart)
+            return reference
+
+        for row in range(len(s.fleet)):
+            result = plan_roundtrip(s, space, row, options, both, soft)
+            if result.path is not None:
+                soft.insert(row, path_segments(result.path, row, s.grid.voxel_size))
+    print(seen)
+    for what in ("conflicts", "handover", "airborne", "ground delay"):
+        assert seen[what] >= 5, seen
+    assert seen["conflicts"] < seen["leg"] / 2, seen
+
+
+def test_random_legs_against_traffic_agree() -> None:
+    # random requests (every status, exempt or not, expansion limits, own row or none)
+    # against traffic planned by the kernel in a TrafficIndex
+    statuses: Counter[str] = Counter()
+    conflicted = 0
+    for seed in range(20):
+        s, options = traffic_scenario(1000 + seed)
+        space = search_space(s)
+        index = TrafficIndex(s.fleet.radius, s.safety_buffer, cell=3.0, bucket=2.0)
+        plan_in_order(s, options, plan_leg_kernel, index)
+        soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
+        for row in sorted(index.rows()):
+            soft.insert(row, index._segments_of(row))
+        rng = np.random.default_rng(seed)
+        free_cells = np.argwhere(~s.obstacle_mask)
+        for i in range(5):
+            start, goal = pick(rng, free_cells, 2)
+            depart, speed = float(rng.uniform(0.5, 15)), float(rng.uniform(0.7, 2.5))
+            h = heuristic_time(np.array(start), np.array(goal), "octile", 1.0, speed)
+            deadline = endurance = budget = math.inf
+            if rng.random() < 0.35:
+                deadline = depart + h * float(rng.uniform(1.0, 2.0))
+            if rng.random() < 0.35:
+                endurance = depart + h * float(rng.uniform(1.0, 2.0))
+            on_ground = bool(rng.random() < 0.5)
+            if on_ground and rng.random() < 0.6:
+                budget = h * float(rng.uniform(1.0, 1.8))
+            request = LegRequest(
+                start,
+                goal,
+                depart,
+                speed,
+                (start, goal) if rng.random() < 0.85 else (),
+                latest_arrival=deadline,
+                latest_arrival_endurance=endurance,
+                on_ground=on_ground,
+                airborne_budget=budget,
+                radius=float(rng.uniform(0.3, 1.2)),
+                goal_wait=float(rng.uniform(0, 5)) if rng.random() < 0.5 else 0.0,
+            )
+            opts = SearchOptions(
+                RULES[int(rng.integers(3))](),
+                "octile" if rng.random() < 0.5 else "euclidean",
+                max_expansions=int(rng.integers(1, 40)) if rng.random() < 0.1 else 50_000_000,
+                max_traffic_wait=float(rng.choice([10.0, 30.0])),
+            )
+            me = int(rng.integers(-1, len(s.fleet)))
+            what = f"seed {seed}, request {i}: {request}, row {me}"
+            kernel = plan_leg_kernel(space, request, opts, index, me)
+            reference = plan_leg_reference(space, request, opts, soft, me)
+            assert_same(kernel, reference, what)
+            np.testing.assert_array_equal(kernel.times, reference.times, err_msg=what)
+            statuses[kernel.status] += 1
+            conflicted += int(kernel.conflicts > 0)
+    assert set(statuses) == {"found", "unreachable", "deadline", "endurance"}, statuses
+    assert conflicted >= 5
+
+
+def compare_in_order(s: Scenario, options: SearchOptions) -> tuple[list[UavPath], list[int]]:
+    """Plan in fleet order with the kernel (TrafficIndex) and with the reference (numpy
+    store): the same paths and conflict counts; returns the kernel's (all found)."""
+    index = TrafficIndex(s.fleet.radius, s.safety_buffer)
+    paths, counts = plan_in_order(s, options, plan_leg_kernel, index)
+    soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
+    same, same_counts = plan_in_order(s, options, plan_leg_reference, soft)
+    assert counts == same_counts and len(paths) == len(s.fleet)
+    for row, path in paths.items():
+        np.testing.assert_array_equal(path.cells, same[row].cells)
+        np.testing.assert_array_equal(path.times, same[row].times)
+    return [paths[row] for row in range(len(s.fleet))], [counts[row] for row in range(len(s.fleet))]
+
+
+NONE = SearchOptions(no_pruning())
+
+
+def test_crossing_traffic_is_waited_for_with_zero_conflicts() -> None:
+    uavs = [
+        b.uav("u0", hub=(0, 5, 0), delivery=(10, 5, 0), t_init=1.0, radius=1.0, mission="outbound"),
+        b.uav("u1", hub=(5, 0, 0), delivery=(5, 10, 0), t_init=1.0, radius=1.0, mission="outbound"),
+    ]
+    s = parse_scenario(b.scenario(uavs, shape=(11, 11, 1), safety_buffer=0.5))
+    paths, counts = compare_in_order(s, NONE)
+    assert counts == [0, 0]
+    assert check_all(s, paths).valid
+    assert paths[1].times[-1] > 1.0 + 10.0  # it let u0 pass first
+
+
+def test_shared_hub_with_equal_start_times_needs_ground_delay() -> None:
+    uavs = [
+        b.uav(f"u{k}", hub=(1, 1, 0), delivery=(8, 1 + 2 * k, 2), t_init=5.0, radius=0.5, wait=2.0)
+        for k in range(4)
+    ]
+    s = parse_scenario(b.scenario(uavs, shape=(10, 10, 4), safety_buffer=0.3))
+    paths, counts = compare_in_order(s, NONE)
+    assert counts == [0, 0, 0, 0]
+    report = check_all(s, paths)
+    assert report.valid, report.violations
+    takeoffs = sorted(float(p.times[0]) for p in paths)
+    assert takeoffs[0] == 5.0 and takeoffs[-1] > 5.0  # later ones waited on the ground
+
+
+def test_head_on_in_a_corridor_waits_for_the_other_to_clear() -> None:
+    obstacles = np.ones((12, 3, 1), dtype=bool)
+    obstacles[:, 1, 0] = False  # a one-voxel corridor along x
+    uavs = [
+        b.uav("u0", hub=(0, 1, 0), delivery=(11, 1, 0), t_init=1.0, radius=0.4, mission="outbound"),
+        b.uav("u1", hub=(11, 1, 0), delivery=(0, 1, 0), t_init=1.0, radius=0.4, mission="outbound"),
+    ]
+    data = b.scenario(uavs, shape=(12, 3, 1), obstacles={"voxels": np.argwhere(obstacles).tolist()})
+    s = parse_scenario(data)
+    paths, counts = compare_in_order(s, NONE)
+    assert counts == [0, 0]
+    assert check_all(s, paths).valid
+    assert paths[1].times[0] >= paths[0].times[-1]  # took off once u0 had landed
+
+
+def test_unavoidable_conflict_is_counted_and_the_path_still_returned() -> None:
+    # u0 hovers over u1's delivery for a long time; u1's deadline forbids waiting it out
+    u0 = b.uav("u0", hub=(5, 5, 0), delivery=(5, 5, 1), t_init=1.0, radius=1.0, wait=500.0)
+    u1 = b.uav(
+        "u1", hub=(0, 5, 1), delivery=(5, 5, 2), t_init=2.0, radius=1.0, wait=1.0, deadline=30.0
+    )
+    s = parse_scenario(b.scenario([u0, u1], shape=(11, 11, 4)))
+    paths, counts = compare_in_order(s, NONE)
+    assert counts[0] == 0 and counts[1] >= 1
+    report = check_all(s, paths)
+    assert report.rules_broken() == {"separation"}
+    assert [p[:2] for p in report.conflicting_pairs] == [("u0", "u1")]
+
+
+def test_many_uavs_hovering_in_the_way_are_waited_out() -> None:
+    # 48 UAVs hover in a corridor for about 100 s: each is listed in some 26 time buckets of
+    # the index, so a free-departure query visits every one about 26 times; the windows
+    # must be counted once each, not overflow (then the kernel would fly through them)
+    obstacles = np.ones((12, 3, 1), dtype=bool)
+    obstacles[:, 1, 0] = False
+    space = search_space(make_scenario(obstacles, True, (0, 1, 0), (11, 1, 0)))
+    n = 48
+    soft = SoftObstacles(radius=np.full(n + 1, 0.4), safety_buffer=0.0)
+    for k in range(1, n + 1):
+        hover = Segments(
+            uav=np.array([k]), t0=np.array([0.0]), t1=np.array([100.0 + 0.1 * k]),
+            p0=np.array([[6.0, 1.0, 0.0]]), p1=np.array([[6.0, 1.0, 0.0]]),
+        )  # fmt: skip
+        soft.insert(k, hover)
+    request = LegRequest((0, 1, 0), (11, 1, 0), 1.0, 1.0, ((0, 1, 0), (11, 1, 0)), radius=0.4)
+    options = SearchOptions(no_pruning())
+    kernel = plan_leg_kernel(space, request, options, soft, 0)
+    assert_same(kernel, plan_leg_reference(space, request, options, soft, 0), "hovering")
+    assert kernel.conflicts == 0 and kernel.arrival > 100.0 + 0.1 * n
+
+
+def test_traffic_capacity_growth_and_stamp_wrap_give_the_same_result() -> None:
+    s, options = traffic_scenario(7)
+    space = search_space(s)
+    index = TrafficIndex(s.fleet.radius, s.safety_buffer)
+    soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
+    requests: list[tuple[LegRequest, int]] = []
+
+    def record(
+        space: SearchSpace,
+        request: LegRequest,
+        options: SearchOptions,
+        soft: SoftObstacles | None,
+        row: int,
+    ) -> LegResult:
+        requests.append((request, row))
+        return plan_leg_reference(space, request, options, soft, row)
+
+    for row in range(len(s.fleet)):
+        result = plan_roundtrip(s, space, row, options, record, soft)
+        assert result.path is not None
+        segments = path_segments(result.path, row, s.grid.voxel_size)
+        soft.insert(row, segments)
+        index.insert(row, segments)
+    sfi = space.intervals
+    tiny = ksfipp.CompiledSearch(
+        space.free, sfi.offsets, sfi.starts, sfi.ends, space.voxel_size, space.corner_cutting, 2
+    )
+    index.mark[0] = (1 << 31) - 40  # the next searches wrap the distinct-UAV stamps
+    tiny._gen = (1 << 31) - 3  # and the generation stamps
+    conflicted = 0
+    for request, row in requests:
+        reference = plan_leg_reference(space, request, options, soft, row)
+        for _ in range(2):
+            out = tiny.plan(
+                request.start, request.goal, request.depart, request.speed, request.exempt,
+                np.linalg.norm(OFFSETS.astype(np.float64), axis=-1) * 1.0 / request.speed,
+                options.pruning.keep, options.pruning.policy, options.heuristic,
+                latest_arrival=request.latest_arrival,
+                latest_arrival_endurance=request.latest_arrival_endurance,
+                on_ground=request.on_ground, airborne_budget=request.airborne_budget,
+                max_expansions=options.max_expansions, traffic=index, self_row=row,
+                radius=request.radius, goal_wait=request.goal_wait,
+                max_traffic_wait=options.max_traffic_wait,
+            )  # fmt: skip
+            assert out.status == reference.status
+            assert out.conflicts == reference.conflicts
+            assert (out.expanded, out.generated) == (reference.expanded, reference.generated)
+            np.testing.assert_array_equal(out.times, reference.times)
+        conflicted += int(reference.conflicts > 0)
+    assert conflicted > 0
+    assert tiny.capacity > 2 and tiny.slot_capacity > 1
+    assert int(index.mark.max()) < (1 << 30)  # wrapped
+
+
+def test_soft_obstacles_are_mirrored_incrementally() -> None:
+    s, options = traffic_scenario(3)
+    space = search_space(s)
+    soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
+    paths, _ = plan_in_order(s, options, plan_leg_reference, soft)
+    mirror = traffic_index(soft)
+    assert traffic_index(soft) is mirror  # unchanged store: the same index, not rebuilt
+    assert mirror.rows() == soft.rows()
+    fresh = TrafficIndex(s.fleet.radius, s.safety_buffer)
+    for row, path in paths.items():
+        fresh.insert(row, path_segments(path, row, s.grid.voxel_size))
+    soft.remove(0)  # in place: row 0 leaves, row 1 gets another path
+    fresh.remove(0)
+    other = path_segments(paths[max(paths)], 1, s.grid.voxel_size)
+    soft.insert(1, other)
+    fresh.insert(1, other)
+    assert traffic_index(soft) is mirror and mirror.rows() == soft.rows() == fresh.rows()
+    for row in range(len(s.fleet)):
+        request = LegRequest(
+            (int(s.fleet.hub[row][0]), int(s.fleet.hub[row][1]), int(s.fleet.hub[row][2])),
+            (int(s.fleet.delivery[row][0]), int(s.fleet.delivery[row][1]),
+             int(s.fleet.delivery[row][2])),
+            float(s.fleet.t_init[row]), float(s.fleet.speed[row]), (), on_ground=True,
+            radius=float(s.fleet.radius[row]), goal_wait=float(s.fleet.wait[row]),
+        )  # fmt: skip
+        request = LegRequest(**{**request.__dict__, "exempt": (request.start, request.goal)})
+        via_mirror = plan_leg_kernel(space, request, options, soft, row)
+        via_index = plan_leg_kernel(space, request, options, fresh, row)
+        assert_same(via_mirror, via_index, f"row {row}")
+        assert_same(via_mirror, plan_leg_reference(space, request, options, soft, row), f"{row}")
+    # a store whose rows are not contiguous blocks is grouped by row, in segment order
+    mixed = SoftObstacles(radius=np.full(3, 0.5), safety_buffer=0.1)
+    mixed.uav, mixed.t0 = np.array([2, 1, 2, 1], np.int32), np.arange(4.0)
+    mixed.t1, mixed.p0, mixed.p1 = mixed.t0 + 1.0, np.zeros((4, 3)), np.ones((4, 3))
+    index = traffic_index(mixed)
+    assert index.rows() == {1, 2}
+    np.testing.assert_array_equal(index._segments_of(1).t0, [1.0, 3.0])
+    np.testing.assert_array_equal(index._segments_of(2).t0, [0.0, 2.0])
