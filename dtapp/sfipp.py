@@ -125,9 +125,10 @@ def _sync(index: TrafficIndex, old: _Store, new: _Store) -> None:
     if len(uo):  # same count: compare bit for bit, element i against its place in old
         at = np.where(diff, 0, np.arange(len(un)) - sn[un] + so[un])
         for a_old, a_new in zip(fo, fn, strict=True):
-            bits_new = a_new.view(np.int64).reshape(len(un), -1)
-            bits_old = np.take(a_old.view(np.int64).reshape(len(uo), -1), at, axis=0)
-            for k in range(bits_new.shape[1]):
+            width = int(np.prod(a_new.shape[1:]))
+            bits_new = a_new.view(np.int64).reshape(len(un), width)
+            bits_old = np.take(a_old.view(np.int64).reshape(len(uo), width), at, axis=0)
+            for k in range(width):
                 diff |= bits_new[:, k] != bits_old[:, k]
     changed = co != cn
     changed[un[diff]] = True

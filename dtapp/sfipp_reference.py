@@ -21,10 +21,11 @@ the law where the paper's pseudo-code is loose:
   (exact closest approach, :mod:`dtapp.kernels.occupancy`); reaching the goal of an
   outbound leg adds those met during the handover wait. A hover is never split into
   several transitions, so ``c`` does not depend on how waits are written as rows.
-- **Order**: OPEN pops the lowest ``(tier, c, f, -g, seq)`` — fewest conflicts first, as in
-  the paper, then ``f = g + h``, deeper nodes on ties, then insertion order (deterministic).
-  ``tier`` is 1 for the deferred expansions of the ``defer`` pruning policy (expanded only
-  when no tier-0 node is left), 0 otherwise.
+- **Order**: OPEN pops the lowest ``(c, tier, f, -g, seq)`` — fewest conflicts first, as in
+  the paper, then ``tier``, then ``f = g + h``, deeper nodes on ties, then insertion order
+  (deterministic). ``tier`` is 1 for the deferred expansions of the ``defer`` pruning policy
+  (expanded only when no tier-0 node of as few conflicts is left), 0 otherwise: a pruned
+  neighbour that avoids traffic beats a promising one that meets it.
 - **Dominance**: an arrival at ``g1`` dominates a later one at ``g2`` at the same (voxel,
   interval) state when it has no more conflicts (by bucket ``min(c, 3)``) and hovering there
   from ``g1`` to ``g2`` meets no soft obstacle: it could wait and do the same. So each node
@@ -60,6 +61,7 @@ from dtapp.kernels.occupancy import (
     SoftObstacles,
     Vec,
     ball_exit,
+    ball_window,
     hover_entry,
     move_window,
 )
@@ -141,15 +143,25 @@ class _Traffic:
         return met
 
     def free_departure(
-        self, here: Cell, there: Cell, g: float, hover: bool, x: float, d: float, x_max: float
+        self,
+        here: Cell,
+        there: Cell,
+        g: float,
+        hover: bool,
+        x: float,
+        d: float,
+        x_max: float,
+        wait: float = 0.0,
     ) -> float:
-        """Earliest departure in ``[x, x_max]`` whose transition meets nobody, or ``inf``."""
+        """Earliest departure in ``[x, x_max]`` whose transition meets nobody, or ``inf``;
+        with ``wait > 0`` the hover of ``wait`` seconds at ``there`` on arrival (the
+        handover at the goal) must meet nobody too."""
         assert self.soft is not None
         h, h2 = self._point(here), self._point(there)
         v = ((h2[0] - h[0]) / d, (h2[1] - h[1]) / d, (h2[2] - h[2]) / d)
         windows: list[tuple[float, float]] = []
         latest = x_max
-        for k in self._segments(g if hover else x, x_max + d, h, h2):
+        for k in self._segments(g if hover else x, x_max + d + wait, h, h2):
             q0, u, a, b = self._geometry(k)
             rho = self._rho(k)
             if hover:
@@ -157,6 +169,10 @@ class _Traffic:
             window = move_window(h, v, d, q0, u, a, b, rho)
             if window is not None:
                 windows.append(window)
+            if wait > 0.0:
+                t_in, t_out = ball_window(h2, q0, u, a, b, rho)
+                if t_in < t_out:
+                    windows.append((t_in - d - wait, t_out - d))
         windows.sort()
         moved = True
         while moved:
@@ -313,7 +329,7 @@ def plan_leg_reference(
         parent.append(n)
         interval_end.append(e)
         seq += 1
-        heapq.heappush(heap, (0, c_new, f2, -g2, seq, len(cells) - 1))
+        heapq.heappush(heap, (c_new, 0, f2, -g2, seq, len(cells) - 1))
 
     def relax(n: int, js: list[int]) -> None:
         c, g, i_end = cells[n], arrival[n], interval_end[n]
@@ -340,12 +356,13 @@ def plan_leg_reference(
                     push(n, k, e, x_try, d, met, nxt)
                     if not met:
                         continue
-                    x_free = traffic.free_departure(c, nxt, g, hover, x_try, d, x_max)
+                    wait = request.goal_wait if is_goal else 0.0
+                    x_free = traffic.free_departure(c, nxt, g, hover, x_try, d, x_max, wait)
                     if x_free <= x_max and 0.5 * (x_free + (x_free + d)) <= i_end:
                         push(n, k, e, x_free, d, set(), nxt)
 
     while heap:
-        tier, c_n, _, _, _, n = heapq.heappop(heap)
+        c_n, tier, _, _, _, n = heapq.heappop(heap)
         c = cells[n]
         if tier == 0:
             bucket = min(c_n, BUCKETS - 1)
@@ -374,7 +391,7 @@ def plan_leg_reference(
         relax(n, promising)
         if policy == "defer" and len(promising) < len(valid):
             seq += 1
-            heapq.heappush(heap, (1, c_n, arrival[n] + h(c), -arrival[n], seq, n))
+            heapq.heappush(heap, (c_n, 1, arrival[n] + h(c), -arrival[n], seq, n))
     status: LegStatus = (
         "deadline" if pruned_deadline else "endurance" if pruned_endurance else "unreachable"
     )

@@ -5,7 +5,7 @@ module is the same search, operation for operation, so that both return the same
 the same times bit for bit, the same conflict count and the same expanded/generated counters
 (the differential tests in ``tests/test_sfipp_kernel.py`` hold it to that), with and without
 soft obstacles. Read the reference's docstring for the semantics: midpoint occupancy, waiting
-by departing later (also to let traffic pass), soft conflicts ``c``, the ``(tier, c, f, -g,
+by departing later (also to let traffic pass), soft conflicts ``c``, the ``(c, tier, f, -g,
 seq)`` order, dominance with conflict buckets and ``free_until`` windows, ground delays, the
 ``fallback``/``defer`` policies of Algorithm 2 (the pruning rule is a 27 x 26 table), the
 deadline/endurance limits and ``on_ground`` take-off.
@@ -49,7 +49,7 @@ a start voxel that is neither exempt nor has an interval gets the spare state ``
 (``E`` extra slots). The per-state arrays are allocated once per :class:`CompiledSearch` and
 never cleared: an entry counts in this search only if its stamp equals the current
 generation. The node pool (flat voxel, state, parent; arrival, departure from the parent,
-end of the node's interval, take-off time) and the binary min-heap of entries ``(tier[, c],
+end of the node's interval, take-off time) and the binary min-heap of entries ``([c, ]tier,
 f, g, seq, node)`` have fixed capacities; a search that would exceed one stops, that
 capacity doubles, and the search runs again (deterministic: same result).
 
@@ -141,7 +141,7 @@ _EXHAUSTED, _FOUND, _FULL_NODES, _FULL_HEAP, _FULL_SLOTS = 0, 1, 2, 3, 4
 
 _INDEX_LIMIT = (1 << 31) - 1
 _C_SHIFT = 30
-"""Heap keys are ``tier << 30 | c`` (one i32 orders by tier, then conflicts)."""
+"""Heap keys are ``c << 1 | tier`` (one i32 orders by conflicts, then tier)."""
 _C_MAX = (1 << _C_SHIFT) - 1
 """Conflict counts saturate here (never reached: it would take a billion meetings)."""
 BUCKETS = 4
@@ -689,8 +689,8 @@ def _kernels() -> _Kernels:
 
             while size > 0 and status == _EXHAUSTED:
                 key = heap_i[0, 0]
-                tier = key >> _C_SHIFT
-                cn = key & _C_MAX
+                tier = key & 1
+                cn = key >> 1
                 n = heap_i[0, 2]
                 size = pop_f(heap_i, heap_f, size)
                 cf = node_i[n, 0]
@@ -822,7 +822,8 @@ def _kernels() -> _Kernels:
                                         break
                                     xp = fn.free_departure(
                                         seg_f, seg_i, ent, head, radius, pr, me_row, me_r, here,
-                                        there, g, hover, xt, d, x_max, win,
+                                        there, g, hover, xt, d, x_max,
+                                        ti.select(is_goal, goal_wait, 0.0), win,
                                     )  # fmt: skip
                                     if not (xp <= x_max and 0.5 * (xp + (xp + d)) <= i_end):
                                         break
@@ -874,7 +875,7 @@ def _kernels() -> _Kernels:
                                 node_f[n_nodes, 2] = e_end
                                 node_f[n_nodes, 3] = t0
                                 seq += 1
-                                size = push_f(heap_i, heap_f, size, c_new, f2, g2, seq, n_nodes)
+                                size = push_f(heap_i, heap_f, size, c_new * 2, f2, g2, seq, n_nodes)
                                 n_nodes += 1
                 if tier == 0 and policy == 1 and mv[2] != mv[1]:
                     if size >= hcap:
@@ -882,7 +883,7 @@ def _kernels() -> _Kernels:
                     elif status == _EXHAUSTED:
                         seq += 1
                         hc = heur_f(cx, cy, cz, gx, gy, gz, kind, ca, cb, vs, speed)
-                        tier1 = (1 << _C_SHIFT) | cn
+                        tier1 = cn * 2 + 1
                         size = push_f(heap_i, heap_f, size, tier1, g + hc, g, seq, n)
 
             length = 0

@@ -358,6 +358,28 @@ def _build_funcs() -> Any:
                     result = ti.min(hi, b)
         return result
 
+    def ball_window(point: Any, q0: Any, u: Any, a: float, b: float, rho: float) -> Any:
+        # (t_in, t_out) exactly as occupancy.ball_window; (inf, -inf) if never inside
+        lo = inf
+        hi = -inf
+        d0 = ti.Vector([q0[0] - point[0], q0[1] - point[1], q0[2] - point[2]])
+        c = dot_f(d0, d0) - rho * rho
+        qa = dot_f(u, u)
+        if qa == 0.0:
+            if c < 0.0:
+                lo = a
+                hi = b
+        else:
+            rr = roots_f(qa, 2.0 * dot_f(d0, u), c)
+            if rr[0] >= 2 and rr[2] > rr[1]:
+                lo2 = ti.max(a + rr[1], a)
+                hi2 = ti.min(a + rr[2], b)
+                if hi2 > lo2:
+                    lo = lo2
+                    hi = hi2
+        return ti.Vector([lo, hi])
+
+    ball_window_f = compile_kernel(ball_window, "func")
     slot_f = compile_kernel(slot_of, "func")
     cell_f = compile_kernel(cell_of, "func")
     window_f = compile_kernel(move_window, "func")
@@ -499,11 +521,12 @@ def _build_funcs() -> Any:
     def free_departure(
         seg_f: F64_2, seg_i: I32_2, ent: I32_2, head: I32_1, radius: F64_1, pr: Any,
         me_row: int, me_r: float, h: Any, h2: Any, g: float, hover: int, x0: float, d: float,
-        x_max: float, win: F64_2,
+        x_max: float, wait: float, win: F64_2,
     ) -> Any:  # fmt: skip
-        # earliest departure in [x0, x_max] whose transition meets nobody, else inf
+        # earliest departure in [x0, x_max] whose transition (and, with wait > 0, the hover
+        # of wait seconds at h2 on arrival) meets nobody, else inf
         t_lo = ti.select(hover != 0, g, x0)
-        t_hi = x_max + d
+        t_hi = x_max + d + wait
         reach = me_r + pr[3] + PLAN_MARGIN_K
         vel = ti.Vector([(h2[0] - h[0]) / d, (h2[1] - h[1]) / d, (h2[2] - h[2]) / d])
         mask = ti.cast(pr[2], ti.i32)
@@ -537,20 +560,36 @@ def _build_funcs() -> Any:
                             if hover != 0:
                                 latest = ti.min(latest, entry_f(h, g, q0, u, sg[0], sg[1], rho))
                             w = window_f(h, vel, d, q0, u, sg[0], sg[1], rho)
-                            if w[0] != 0.0:
-                                # a segment is listed in every cell it covers: keep each
-                                # window once, so that WINDOWS bounds distinct windows
-                                dup = 0
-                                for i in range(n):
-                                    if win[i, 0] == w[1] and win[i, 1] == w[2]:
-                                        dup = 1
-                                if dup == 0:
-                                    if n < WINDOWS:
-                                        win[n, 0] = w[1]
-                                        win[n, 1] = w[2]
-                                        n += 1
-                                    else:
-                                        overflow = 1
+                            bw = ti.Vector([inf, -inf])
+                            if wait > 0.0:
+                                bw = ball_window_f(h2, q0, u, sg[0], sg[1], rho)
+                            for pick in ti.static(range(2)):
+                                ok = 0
+                                lo_w = w[1]
+                                hi_w = w[2]
+                                if ti.static(pick == 0):  # noqa: SIM102 (static branch)
+                                    if w[0] != 0.0:
+                                        ok = 1
+                                if ti.static(pick == 1):
+                                    # the handover hover at h2 on [x + d, x + d + wait]
+                                    lo_w = bw[0] - d - wait
+                                    hi_w = bw[1] - d
+                                    if bw[0] < bw[1]:
+                                        ok = 1
+                                if ok != 0:
+                                    # a segment is listed in every cell it covers: keep each
+                                    # window once, so that WINDOWS bounds distinct windows
+                                    dup = 0
+                                    for i in range(n):
+                                        if win[i, 0] == lo_w and win[i, 1] == hi_w:
+                                            dup = 1
+                                    if dup == 0:
+                                        if n < WINDOWS:
+                                            win[n, 0] = lo_w
+                                            win[n, 1] = hi_w
+                                            n += 1
+                                        else:
+                                            overflow = 1
                         e = ent[e, 1]
         x = x0
         moved = 1
@@ -708,7 +747,8 @@ def _kernels() -> _Kernels:
                                             me_row, me_r, h, h2, g, hover, x, d,
                                             stamp0 + 2 * i)  # fmt: skip
             out[i, 1] = fn.free_departure(seg_f, seg_i, ent, head, radius, pr, me_row, me_r, h,
-                                          h2, g, hover, x, d, cases[i, 10], win)  # fmt: skip
+                                          h2, g, hover, x, d, cases[i, 10], cases[i, 12],
+                                          win)  # fmt: skip
             out[i, 2] = fn.free_until(seg_f, seg_i, ent, head, radius, pr, me_row, me_r, h, g,
                                       cases[i, 11])  # fmt: skip
             out[i, 3] = fn.hover_count(seg_f, seg_i, ent, head, radius, mark, pr, me_row, me_r,

@@ -632,6 +632,11 @@ def test_soft_obstacles_are_mirrored_incrementally() -> None:
         via_index = plan_leg_kernel(space, request, options, fresh, row)
         assert_same(via_mirror, via_index, f"row {row}")
         assert_same(via_mirror, plan_leg_reference(space, request, options, soft, row), f"{row}")
+    for row in sorted(soft.rows()):  # emptied: no traffic left
+        soft.remove(row)
+    assert traffic_index(soft) is mirror and mirror.rows() == set()
+    soft.insert(2, other)
+    assert traffic_index(soft).rows() == {2}
     # a store whose rows are not contiguous blocks is grouped by row, in segment order
     mixed = SoftObstacles(radius=np.full(3, 0.5), safety_buffer=0.1)
     mixed.uav, mixed.t0 = np.array([2, 1, 2, 1], np.int32), np.arange(4.0)

@@ -124,7 +124,7 @@ def test_queries_match_the_reference(seed: int) -> None:
             case[12],
         )
         assert o[0] == len(ref.transition(here, there, g, hover, x, d)), (seed, case)  # type: ignore[arg-type]
-        assert o[1] == ref.free_departure(here, there, g, hover, x, d, x_max), (seed, case)  # type: ignore[arg-type]
+        assert o[1] == ref.free_departure(here, there, g, hover, x, d, x_max, wait), (seed, case)  # type: ignore[arg-type]
         assert o[2] == ref.free_until(here, g, horizon), (seed, case)  # type: ignore[arg-type]
         assert o[3] == len(ref.goal_wait(here, g, wait)), (seed, case)  # type: ignore[arg-type]
         exits = ref.exits(here, g, g + horizon)[:EXITS]  # type: ignore[arg-type]

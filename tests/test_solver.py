@@ -1,0 +1,173 @@
+"""DTAPP-IICR and PP end to end on small scenarios; every plan checked by the validator."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+
+from dtapp import parse_scenario, validate
+from dtapp.config import PlanConfig
+from dtapp.model import Scenario, Solution
+from dtapp.solver import plan, priority_order
+from tests import builders as b
+
+REF = PlanConfig(planner="sfipp-st-reference", max_traffic_wait=40.0, time_limit=20.0)
+
+
+def solve(s: Scenario, **changes: Any) -> Solution:
+    solution = plan(s, dataclasses.replace(REF, **changes))
+    report = validate(s, solution)
+    assert report.valid, report.violations
+    return solution
+
+
+def pair(a: dict[str, Any], c: dict[str, Any], **top: Any) -> Scenario:
+    return parse_scenario(b.scenario([a, c], shape=(12, 12, 3), **top))
+
+
+@pytest.mark.parametrize(
+    "uavs",
+    [
+        # head-on, different sizes and speeds
+        (dict(hub=(0, 5, 1), delivery=(11, 5, 1), speed=1.0, radius=0.5),
+         dict(hub=(11, 5, 1), delivery=(0, 5, 1), speed=2.0, radius=1.2)),
+        # pursuit: a fast UAV behind a slow one on the same line
+        (dict(hub=(3, 5, 1), delivery=(11, 5, 1), speed=0.8, radius=0.7),
+         dict(hub=(0, 5, 1), delivery=(10, 5, 1), speed=2.5, radius=0.6)),
+        # crossing at the same time
+        (dict(hub=(0, 6, 1), delivery=(11, 6, 1), speed=1.5, radius=0.9),
+         dict(hub=(6, 0, 1), delivery=(6, 11, 1), speed=1.5, radius=1.1)),
+    ],
+)  # fmt: skip
+def test_pairs_of_different_sizes_and_speeds(uavs: tuple[dict[str, Any], dict[str, Any]]) -> None:
+    a = b.uav("a", t_init=1.0, wait=2.0, **uavs[0])
+    c = b.uav("c", t_init=1.0, wait=2.0, **uavs[1])
+    solution = solve(pair(a, c, safety_buffer=0.3))
+    assert solution.status == "solved"
+
+
+def test_shared_hub_equal_start_times_ground_delay() -> None:
+    uavs = [
+        b.uav(f"u{k}", hub=(1, 1, 0), delivery=(9, 2 + k, 2), t_init=5.0, radius=0.5, wait=2.0)
+        for k in range(5)
+    ]
+    s = parse_scenario(b.scenario(uavs, shape=(12, 10, 4), safety_buffer=0.4))
+    solution = solve(s)
+    assert solution.status == "solved"
+    assert solution.stats["takeoff_delay"]["max"] > 0.0
+
+
+def test_nfz_over_the_only_corridor_opens_mid_mission() -> None:
+    obstacles = np.zeros((12, 7, 2), dtype=bool)
+    obstacles[6, :, :] = True
+    obstacles[6, 3, :] = False  # the only door
+    data = b.scenario(
+        [b.uav("u", hub=(1, 3, 0), delivery=(10, 3, 0), t_init=1.0, wait=1.0)],
+        shape=(12, 7, 2),
+        obstacles={"voxels": np.argwhere(obstacles).tolist()},
+        no_fly_zones=[
+            {"id": "door", "voxels": [[6, 3, 0], [6, 3, 1]], "t_start": 0.0, "t_end": 20.0}
+        ],
+    )
+    solution = solve(parse_scenario(data))
+    assert solution.status == "solved"
+    assert solution.paths[0].times[-1] > 20.0
+
+
+def test_pp_misses_deadlines_that_iicr_meets() -> None:
+    # a one-voxel corridor with one passing bay, used both ways: PP plans u0 first (straight),
+    # then u1 has no conflict-free path by its deadline and is rejected; DTAPP-IICR's repair
+    # replans u0 against u1 instead, and u0 waits in the bay (arriving at about 13.4 s)
+    obstacles = np.ones((10, 3, 1), dtype=bool)
+    obstacles[:, 1, 0] = False
+    obstacles[4, 0, 0] = False  # a passing bay
+    u0 = b.uav(
+        "u0",
+        hub=(0, 1, 0),
+        delivery=(9, 1, 0),
+        t_init=1.0,
+        radius=0.4,
+        mission="outbound",
+        deadline=14.5,
+    )
+    u1 = b.uav(
+        "u1",
+        hub=(9, 1, 0),
+        delivery=(0, 1, 0),
+        t_init=1.5,
+        radius=0.4,
+        mission="outbound",
+        deadline=14.5,
+    )
+    data = b.scenario(
+        [u0, u1], shape=(10, 3, 1), obstacles={"voxels": np.argwhere(obstacles).tolist()}
+    )
+    s = parse_scenario(data)
+    pp = solve(s, solver="pp")
+    assert pp.status == "partial" and len(pp.rejected) == 1
+    iicr = solve(s)
+    assert iicr.status == "solved"
+
+
+def test_a_uav_that_cannot_be_served_is_rejected_with_its_reason() -> None:
+    good = b.uav("good", hub=(1, 1, 0), delivery=(5, 1, 0))
+    late = b.uav("late", hub=(1, 3, 0), delivery=(9, 3, 0), deadline=3.0)  # needs 8 s
+    s = parse_scenario(b.scenario([good, late], shape=(10, 5, 2)))
+    solution = solve(s)
+    assert solution.status == "partial"
+    assert solution.rejected == ("late",)
+    assert "deadline" in solution.reasons["late"]
+
+
+def test_rejected_repairs_roll_back_and_the_best_plan_is_kept() -> None:
+    # u1 hovers over u2's delivery for a long time and cannot do otherwise (its own mission),
+    # u2's deadline forbids waiting: the conflict cannot be repaired; every repair attempt
+    # is rolled back and the returned plan is the best found, with its conflict count
+    u1 = b.uav(
+        "u1", hub=(5, 5, 0), delivery=(5, 5, 1), t_init=1.0, radius=1.0, wait=300.0, deadline=3.0
+    )
+    u2 = b.uav(
+        "u2", hub=(0, 5, 1), delivery=(5, 5, 2), t_init=2.0, radius=1.0, wait=1.0, deadline=30.0
+    )
+    s = parse_scenario(b.scenario([u1, u2], shape=(11, 11, 4)))
+    solution = plan(s, dataclasses.replace(REF, max_iterations=4))
+    report = validate(s, solution)
+    assert report.rules_broken() == {"separation"}
+    assert solution.status == "failed" and solution.stats["conflicts"] == 1
+    assert solution.stats["iterations"] == 4
+    assert solution.stats["conflicts_history"] == [1, 1, 1, 1]
+
+
+def test_determinism() -> None:
+    rng = np.random.default_rng(3)
+    uavs = [
+        b.uav(f"u{k}", hub=(1, 1, 0) if k % 2 else (10, 10, 0),
+              delivery=(int(rng.integers(2, 10)), int(rng.integers(2, 10)),
+                        int(rng.integers(0, 3))),
+              t_init=float(1 + k % 3), speed=float(rng.uniform(1, 2)), radius=0.5, wait=1.0)
+        for k in range(8)
+    ]  # fmt: skip
+    s = parse_scenario(b.scenario(uavs, shape=(12, 12, 3), safety_buffer=0.3))
+    config = dataclasses.replace(REF, seed=5, max_iterations=5)
+    one, two = plan(s, config), plan(s, config)
+    assert one.status == two.status
+    assert len(one.paths) == len(two.paths)
+    for p, q in zip(one.paths, two.paths, strict=True):
+        assert (
+            p.uav == q.uav and np.array_equal(p.cells, q.cells) and np.array_equal(p.times, q.times)
+        )
+    timing = {"runtime_s", "compile_s"}
+    assert {k: v for k, v in one.stats.items() if k not in timing} == {
+        k: v for k, v in two.stats.items() if k not in timing
+    }
+
+
+def test_equal_start_times_are_shuffled_by_the_seed() -> None:
+    uavs = [b.uav(f"u{k}", hub=(1, 1, 0), delivery=(5, k % 5, 1), t_init=1.0) for k in range(6)]
+    s = parse_scenario(b.scenario(uavs, shape=(8, 8, 2)))
+    orders = {tuple(priority_order(s, seed)) for seed in range(6)}
+    assert len(orders) > 1
+    assert priority_order(s, 4) == priority_order(s, 4)
