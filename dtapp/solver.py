@@ -155,7 +155,10 @@ def solve_iicr(
     interrupted = False
     try:
         for k, row in enumerate(order):
-            run.plan_one(row)
+            if run.elapsed() >= config.time_limit:
+                run.rejected[row] = "not planned within the time limit"
+            else:
+                run.plan_one(row)
             progress.initial(k + 1, len(order))
         pairs = _all_pairs(run)
         best = (len(pairs), dict(run.paths))

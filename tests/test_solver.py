@@ -171,3 +171,11 @@ def test_equal_start_times_are_shuffled_by_the_seed() -> None:
     orders = {tuple(priority_order(s, seed)) for seed in range(6)}
     assert len(orders) > 1
     assert priority_order(s, 4) == priority_order(s, 4)
+
+
+def test_time_limit_bounds_the_initial_plan_too() -> None:
+    s = parse_scenario(b.scenario([b.uav("a"), b.uav("c", hub=(1, 3, 0), delivery=(5, 3, 0))]))
+    solution = plan(s, dataclasses.replace(REF, time_limit=1e-9))
+    assert solution.status == "partial" and solution.paths == ()
+    assert set(solution.reasons.values()) == {"not planned within the time limit"}
+    assert validate(s, solution).valid
