@@ -13,12 +13,6 @@ from typing import Any, Protocol
 from dtapp.model import Scenario
 
 
-class GeneratorConfig(Protocol):
-    """A frozen dataclass instance whose fields are the generator's options."""
-
-    __dataclass_fields__: dict[str, Any]
-
-
 class Generator(Protocol):
     """A scenario generator plugin."""
 

@@ -85,20 +85,6 @@ class VoxelSet:
             out[self.voxels[:, 0], self.voxels[:, 1], self.voxels[:, 2]] = True
         return out
 
-    def flat_indices(self, shape: tuple[int, int, int]) -> NDArray[np.int64]:
-        """Sorted, unique row-major flat indices of the voxels in this set."""
-        _, ny, nz = shape
-        parts = [(self.voxels[:, 0] * ny + self.voxels[:, 1]) * nz + self.voxels[:, 2]]
-        for x0, y0, z0, x1, y1, z1 in self.boxes.tolist():
-            xs, ys, zs = np.meshgrid(
-                np.arange(x0, x1, dtype=np.int64),
-                np.arange(y0, y1, dtype=np.int64),
-                np.arange(z0, z1, dtype=np.int64),
-                indexing="ij",
-            )
-            parts.append(((xs * ny + ys) * nz + zs).ravel())
-        return np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
-
     def contains(self, cells: NDArray[np.int64], shape: tuple[int, int, int]) -> NDArray[np.bool_]:
         """Whether each of the ``(n, 3)`` cells (inside the grid) is in this set.
 

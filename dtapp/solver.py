@@ -115,12 +115,14 @@ def _start(scenario: Scenario, config: PlanConfig, parts: Parts) -> _Run:
     )
 
 
+def _pairs(scenario: Scenario, paths: dict[int, UavPath], rows: list[int]) -> ConflictPairs:
+    """Conflicting pairs (rule 5) among the paths of ``rows``."""
+    segments = fleet_segments([paths[r] for r in rows], rows, scenario.grid.voxel_size)
+    return find_conflicts(segments, scenario.fleet.radius, scenario.safety_buffer, SEPARATION_TOL)
+
+
 def _all_pairs(run: _Run) -> ConflictPairs:
-    rows = sorted(run.paths)
-    segments = fleet_segments([run.paths[r] for r in rows], rows, run.scenario.grid.voxel_size)
-    return find_conflicts(
-        segments, run.scenario.fleet.radius, run.scenario.safety_buffer, SEPARATION_TOL
-    )
+    return _pairs(run.scenario, run.paths, sorted(run.paths))
 
 
 def _graph(
@@ -267,12 +269,7 @@ def _recount(
     finally:
         for r in chosen:
             index.set_active(r, True)
-    among = find_conflicts(
-        fleet_segments([run.paths[r] for r in chosen], chosen, vs),
-        fleet.radius,
-        run.scenario.safety_buffer,
-        SEPARATION_TOL,
-    )
+    among = _pairs(run.scenario, run.paths, chosen)
     parts_a.append(among.a)
     parts_b.append(among.b)
     parts_t.append(among.time)
@@ -323,16 +320,7 @@ def _solution(
     scenario = run.scenario
     fleet = scenario.fleet
     rows = sorted(paths)
-    pairs = (
-        find_conflicts(
-            fleet_segments([paths[r] for r in rows], rows, scenario.grid.voxel_size),
-            fleet.radius,
-            scenario.safety_buffer,
-            SEPARATION_TOL,
-        )
-        if rows
-        else ConflictPairs.empty()
-    )
+    pairs = _pairs(scenario, paths, rows)
     reasons = dict(run.rejected)
     for row in range(len(fleet)):
         if row not in paths and row not in reasons:
