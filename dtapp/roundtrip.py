@@ -14,19 +14,23 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 from numpy.typing import NDArray
 
 from dtapp.intervals import safe_intervals
 from dtapp.kernels.occupancy import SoftObstacles
+from dtapp.kernels.traffic import TrafficIndex
 from dtapp.legs import LegRequest, LegResult, SearchOptions, SearchSpace, heuristic_time
 from dtapp.model import Scenario, UavPath
 
-LegPlanner = Callable[
-    [SearchSpace, LegRequest, SearchOptions, SoftObstacles | None, int], LegResult
-]
-"""``(space, request, options, soft obstacles, the UAV's own row) -> LegResult``."""
+SoftStore: TypeAlias = TrafficIndex | SoftObstacles
+"""The other UAVs' paths: the compiled index (what the solvers keep) or the NumPy store."""
+
+LegPlanner = Callable[[SearchSpace, LegRequest, SearchOptions, SoftStore | None, int], LegResult]
+"""``(space, request, options, soft obstacles, the UAV's own row) -> LegResult``; a planner
+takes either store."""
 
 
 def search_space(scenario: Scenario) -> SearchSpace:
@@ -63,7 +67,7 @@ def plan_roundtrip(
     row: int,
     options: SearchOptions,
     leg_planner: LegPlanner,
-    soft: SoftObstacles | None = None,
+    soft: SoftStore | None = None,
 ) -> RoundtripResult:
     """Plan UAV ``row``'s mission against ``soft`` (the other UAVs' paths, never its own).
 

@@ -65,6 +65,7 @@ from dtapp.kernels.occupancy import (
     hover_entry,
     move_window,
 )
+from dtapp.kernels.traffic import TrafficIndex
 from dtapp.legs import (
     LegRequest,
     LegResult,
@@ -88,10 +89,23 @@ _EMPTY_CELLS = np.zeros((0, 3), np.int64)
 _EMPTY_TIMES = np.zeros(0, np.float64)
 
 
+def soft_obstacles(index: TrafficIndex) -> SoftObstacles:
+    """The NumPy store holding the living segments of ``index`` (as they were inserted)."""
+    segments = index.segments()
+    store = SoftObstacles(radius=index.radius, safety_buffer=index.safety_buffer)
+    store.uav, store.t0, store.t1 = segments.uav, segments.t0, segments.t1
+    store.p0, store.p1 = segments.p0, segments.p1
+    return store
+
+
 class _Traffic:
     """The soft-obstacle questions of one leg, answered exactly (slowly) with NumPy."""
 
-    def __init__(self, soft: SoftObstacles | None, self_row: int, radius: float, vs: float) -> None:
+    def __init__(
+        self, soft: SoftObstacles | TrafficIndex | None, self_row: int, radius: float, vs: float
+    ) -> None:
+        if isinstance(soft, TrafficIndex):
+            soft = soft_obstacles(soft)
         self.soft = soft if soft is not None and len(soft.uav) else None
         self.self_row = self_row
         self.radius = radius
@@ -224,7 +238,7 @@ def plan_leg_reference(
     space: SearchSpace,
     request: LegRequest,
     options: SearchOptions,
-    soft: SoftObstacles | None = None,
+    soft: SoftObstacles | TrafficIndex | None = None,
     self_row: int = -1,
 ) -> LegResult:
     """Plan one leg; see the module docstring for the exact semantics."""

@@ -30,7 +30,7 @@ import numpy as np
 
 from dtapp.config import PlanConfig
 from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, find_conflicts
-from dtapp.kernels.occupancy import SoftObstacles
+from dtapp.kernels.traffic import TrafficIndex
 from dtapp.legs import LegRequest, SearchOptions, SearchSpace
 from dtapp.model import Scenario, Solution, Status, UavPath, lower_bound_times
 from dtapp.plugin_manager import Parts, default_parts
@@ -66,7 +66,7 @@ class _Run:
     options: SearchOptions
     rng: np.random.Generator
     started: float
-    soft: SoftObstacles
+    soft: TrafficIndex
     space: SearchSpace
     paths: dict[int, UavPath] = field(default_factory=dict)
     conflicts: dict[int, int] = field(default_factory=dict)
@@ -110,7 +110,7 @@ def _start(scenario: Scenario, config: PlanConfig, parts: Parts) -> _Run:
         options=options,
         rng=np.random.default_rng(config.seed),
         started=time.perf_counter(),
-        soft=SoftObstacles(radius=scenario.fleet.radius, safety_buffer=scenario.safety_buffer),
+        soft=TrafficIndex(scenario.fleet.radius, scenario.safety_buffer),
         space=search_space(scenario),
     )
 

@@ -33,6 +33,8 @@ I32_2 = Annotated[NDArray[np.int32], "i32", 2]
 
 # segment pool columns (f64): t0, t1, p0 x y z, u x y z (velocity)
 SEG_F = 8
+# segment pool columns (i32): uav, alive, first cell listed (time bucket, cell x, cell y)
+SEG_I = 5
 # entry columns (i32): segment, next entry, time bucket, cell x, cell y
 ENT_I = 5
 WINDOWS = 1024
@@ -54,16 +56,21 @@ class TrafficGrid:
 
 
 class TrafficIndex:
-    """Other UAVs' segments, for the compiled search; see the module docstring."""
+    """Other UAVs' segments, for the compiled search; see the module docstring.
+
+    The default grid (4 m cells, 2 s buckets, 2**18 slots) was the fastest of those tried on
+    MCS-1000 traffic (a query box is about 2 x the reach wide, 4-5 m at MCS radii): 8 m /
+    4 s cells cost 1.35x more per expansion, 16 m / 8 s 3x, 2 m / 0.5 s 4x.
+    """
 
     def __init__(
         self,
         radius: NDArray[np.float64],
         safety_buffer: float,
         *,
-        cell: float = 8.0,
-        bucket: float = 4.0,
-        slots: int = 1 << 16,
+        cell: float = 4.0,
+        bucket: float = 2.0,
+        slots: int = 1 << 18,
     ) -> None:
         if slots & (slots - 1):
             raise ValueError(f"slots must be a power of two, got {slots}")
@@ -71,7 +78,7 @@ class TrafficIndex:
         self.safety_buffer = float(safety_buffer)
         self.grid = TrafficGrid(float(cell), float(bucket), slots - 1)
         self.seg_f = np.zeros((256, SEG_F), np.float64)
-        self.seg_i = np.zeros((256, 2), np.int32)  # uav, alive
+        self.seg_i = np.zeros((256, SEG_I), np.int32)
         self.ent = np.zeros((1024, ENT_I), np.int32)
         self.head = np.full(slots, -1, np.int32)
         self.mark = np.zeros(max(1, len(self.radius)), np.int32)
@@ -79,6 +86,8 @@ class TrafficIndex:
         self.n_ent = 0
         self.n_dead = 0
         self._rows: dict[int, tuple[int, int]] = {}
+        self._paths: dict[int, Segments] = {}
+        """Each row's segments as inserted (compaction re-inserts them bit for bit)."""
 
     @property
     def max_radius(self) -> float:
@@ -104,9 +113,11 @@ class TrafficIndex:
         block[:, 5:8] = (segments.p1 - segments.p0) / span[:, None]
         self.seg_i[start : start + n, 0] = row
         self.seg_i[start : start + n, 1] = 1
+        lo32, hi32 = lo.astype(np.int32), hi.astype(np.int32)
+        self.seg_i[start : start + n, 2:5] = lo32
         self.n_seg += n
         self._rows[row] = (start, n)
-        lo32, hi32 = lo.astype(np.int32), hi.astype(np.int32)
+        self._paths[row] = segments
         self.n_ent = int(
             _kernels().link(lo32, hi32, self.ent, self.head, start, n, self.n_ent, self.grid.mask)
         )
@@ -116,6 +127,7 @@ class TrafficIndex:
         span = self._rows.pop(row, None)
         if span is None:
             return
+        del self._paths[row]
         start, n = span
         self.seg_i[start : start + n, 1] = 0
         self.n_dead += n
@@ -162,12 +174,24 @@ class TrafficIndex:
             self.insert(row, segments)
 
     def _segments_of(self, row: int) -> Segments:
-        start, n = self._rows[row]
-        f = self.seg_f[start : start + n]
-        t0, t1 = f[:, 0].copy(), f[:, 1].copy()
-        p0 = f[:, 2:5].copy()
-        p1 = p0 + f[:, 5:8] * (t1 - t0)[:, None]
-        return Segments(uav=np.full(n, row, np.int32), t0=t0, t1=t1, p0=p0, p1=p1)
+        return self._paths[row]
+
+    def segments(self) -> Segments:
+        """Every living segment, rows ascending, each row's as inserted."""
+        rows = sorted(self._paths)
+        parts = [self._paths[r] for r in rows]
+        if not parts:
+            empty = np.zeros(0)
+            return Segments(np.zeros(0, np.int32), empty, empty, np.zeros((0, 3)), np.zeros((0, 3)))
+        return Segments(
+            uav=np.concatenate(
+                [np.full(len(p), r, np.int32) for r, p in zip(rows, parts, strict=True)]
+            ),
+            t0=np.concatenate([p.t0 for p in parts]),
+            t1=np.concatenate([p.t1 for p in parts]),
+            p0=np.concatenate([p.p0 for p in parts]),
+            p1=np.concatenate([p.p1 for p in parts]),
+        )
 
     def arrays(self) -> tuple[Any, ...]:
         """The arrays a search kernel takes, in the order :func:`traffic_funcs` expects."""
@@ -402,6 +426,38 @@ def _build_funcs() -> Any:
 
     rho_f = compile_kernel(rho_of, "func")
 
+    def visit(
+        ent: I32_2, seg_i: I32_2, e: int, tb: int, cx: int, cy: int, qt: int, qx: int, qy: int,
+        me_row: int,
+    ) -> Any:  # fmt: skip
+        # the segment of entry e if this query should look at it here, else -1: the entry
+        # is of cell (tb, cx, cy) (not a hash collision), its segment alive and another
+        # UAV's, and this cell is the first that segment shares with the query's range
+        # (qt, qx, qy its first cell), so that each segment is examined once per query
+        k = ent[e, 0]
+        out = -1
+        if (
+            ent[e, 2] == tb
+            and ent[e, 3] == cx
+            and ent[e, 4] == cy
+            and seg_i[k, 1] != 0
+            and seg_i[k, 0] != me_row
+            and tb == ti.max(seg_i[k, 2], qt)
+            and cx == ti.max(seg_i[k, 3], qx)
+            and cy == ti.max(seg_i[k, 4], qy)
+        ):
+            out = k
+        return out
+
+    visit_f = compile_kernel(visit, "func")
+
+    def later_than(tb: int, bucket: float) -> Any:
+        # a lower bound on the start of every segment first listed after bucket tb
+        t = ti.cast(tb + 1, ti.f64) * bucket
+        return t - (1e-6 + 1e-9 * ti.abs(t))
+
+    later_f = compile_kernel(later_than, "func")
+
     def transition_count(
         seg_f: F64_2, seg_i: I32_2, ent: I32_2, head: I32_1, radius: F64_1, mark: I32_1, pr: Any,
         me_row: int, me_r: float, h: Any, h2: Any, g: float, hover: int, x: float, d: float,
@@ -415,27 +471,17 @@ def _build_funcs() -> Any:
         reach = me_r + pr[3] + PLAN_MARGIN_K
         vel = ti.Vector([(h2[0] - h[0]) / d, (h2[1] - h[1]) / d, (h2[2] - h[2]) / d])
         mask = ti.cast(pr[2], ti.i32)
-        for tb in range(cell_f(t_lo, pr[1]), cell_f(t_hi, pr[1]) + 1):
-            for cx in range(
-                cell_f(ti.min(h[0], h2[0]) - reach, pr[0]),
-                cell_f(ti.max(h[0], h2[0]) + reach, pr[0]) + 1,
-            ):
-                for cy in range(
-                    cell_f(ti.min(h[1], h2[1]) - reach, pr[0]),
-                    cell_f(ti.max(h[1], h2[1]) + reach, pr[0]) + 1,
-                ):
+        qt = cell_f(t_lo, pr[1])
+        qx = cell_f(ti.min(h[0], h2[0]) - reach, pr[0])
+        qy = cell_f(ti.min(h[1], h2[1]) - reach, pr[0])
+        for tb in range(qt, cell_f(t_hi, pr[1]) + 1):
+            for cx in range(qx, cell_f(ti.max(h[0], h2[0]) + reach, pr[0]) + 1):
+                for cy in range(qy, cell_f(ti.max(h[1], h2[1]) + reach, pr[0]) + 1):
                     e = head[slot_f(tb, cx, cy, mask)]
                     while e >= 0:
-                        k = ent[e, 0]
-                        uav = seg_i[k, 0]
-                        if (
-                            ent[e, 2] == tb
-                            and ent[e, 3] == cx
-                            and ent[e, 4] == cy
-                            and seg_i[k, 1] != 0
-                            and uav != me_row
-                            and mark[uav] != stamp
-                        ):
+                        k = visit_f(ent, seg_i, e, tb, cx, cy, qt, qx, qy, me_row)
+                        if k >= 0 and mark[seg_i[k, 0]] != stamp:
+                            uav = seg_i[k, 0]
                             sg = seg_f_(seg_f, k)
                             q0 = ti.Vector([sg[2], sg[3], sg[4]])
                             u = ti.Vector([sg[5], sg[6], sg[7]])
@@ -464,21 +510,17 @@ def _build_funcs() -> Any:
         reach = me_r + pr[3] + PLAN_MARGIN_K
         mask = ti.cast(pr[2], ti.i32)
         if wait > 0.0:
-            for tb in range(cell_f(t, pr[1]), cell_f(t + wait, pr[1]) + 1):
-                for cx in range(cell_f(p[0] - reach, pr[0]), cell_f(p[0] + reach, pr[0]) + 1):
-                    for cy in range(cell_f(p[1] - reach, pr[0]), cell_f(p[1] + reach, pr[0]) + 1):
+            qt = cell_f(t, pr[1])
+            qx = cell_f(p[0] - reach, pr[0])
+            qy = cell_f(p[1] - reach, pr[0])
+            for tb in range(qt, cell_f(t + wait, pr[1]) + 1):
+                for cx in range(qx, cell_f(p[0] + reach, pr[0]) + 1):
+                    for cy in range(qy, cell_f(p[1] + reach, pr[0]) + 1):
                         e = head[slot_f(tb, cx, cy, mask)]
                         while e >= 0:
-                            k = ent[e, 0]
-                            uav = seg_i[k, 0]
-                            if (
-                                ent[e, 2] == tb
-                                and ent[e, 3] == cx
-                                and ent[e, 4] == cy
-                                and seg_i[k, 1] != 0
-                                and uav != me_row
-                                and mark[uav] != stamp
-                            ):
+                            k = visit_f(ent, seg_i, e, tb, cx, cy, qt, qx, qy, me_row)
+                            if k >= 0 and mark[seg_i[k, 0]] != stamp:
+                                uav = seg_i[k, 0]
                                 sg = seg_f_(seg_f, k)
                                 q0 = ti.Vector([sg[2], sg[3], sg[4]])
                                 u = ti.Vector([sg[5], sg[6], sg[7]])
@@ -493,29 +535,30 @@ def _build_funcs() -> Any:
         seg_f: F64_2, seg_i: I32_2, ent: I32_2, head: I32_1, radius: F64_1, pr: Any,
         me_row: int, me_r: float, p: Any, g: float, horizon: float,
     ) -> Any:  # fmt: skip
+        # the first time >= g that another UAV comes within reach of p (at most g + horizon);
+        # the time buckets are walked in order and the walk stops once no later segment can
+        # come earlier (each entry time is at or after its segment's start)
         until = g + horizon
         reach = me_r + pr[3] + PLAN_MARGIN_K
         mask = ti.cast(pr[2], ti.i32)
-        for tb in range(cell_f(g, pr[1]), cell_f(g + horizon, pr[1]) + 1):
-            for cx in range(cell_f(p[0] - reach, pr[0]), cell_f(p[0] + reach, pr[0]) + 1):
-                for cy in range(cell_f(p[1] - reach, pr[0]), cell_f(p[1] + reach, pr[0]) + 1):
+        qt = cell_f(g, pr[1])
+        qx = cell_f(p[0] - reach, pr[0])
+        qy = cell_f(p[1] - reach, pr[0])
+        for tb in range(qt, cell_f(g + horizon, pr[1]) + 1):
+            for cx in range(qx, cell_f(p[0] + reach, pr[0]) + 1):
+                for cy in range(qy, cell_f(p[1] + reach, pr[0]) + 1):
                     e = head[slot_f(tb, cx, cy, mask)]
                     while e >= 0:
-                        k = ent[e, 0]
-                        uav = seg_i[k, 0]
-                        if (
-                            ent[e, 2] == tb
-                            and ent[e, 3] == cx
-                            and ent[e, 4] == cy
-                            and seg_i[k, 1] != 0
-                            and uav != me_row
-                        ):
+                        k = visit_f(ent, seg_i, e, tb, cx, cy, qt, qx, qy, me_row)
+                        if k >= 0:
                             sg = seg_f_(seg_f, k)
                             q0 = ti.Vector([sg[2], sg[3], sg[4]])
                             u = ti.Vector([sg[5], sg[6], sg[7]])
-                            rho = rho_f(radius, uav, me_r, pr[4])
+                            rho = rho_f(radius, seg_i[k, 0], me_r, pr[4])
                             until = ti.min(until, entry_f(p, g, q0, u, sg[0], sg[1], rho))
                         e = ent[e, 1]
+            if until < later_f(tb, pr[1]):
+                break
         return until
 
     def free_departure(
@@ -524,7 +567,11 @@ def _build_funcs() -> Any:
         x_max: float, wait: float, win: F64_2,
     ) -> Any:  # fmt: skip
         # earliest departure in [x0, x_max] whose transition (and, with wait > 0, the hover
-        # of wait seconds at h2 on arrival) meets nobody, else inf
+        # of wait seconds at h2 on arrival) meets nobody, else inf. Each segment blocks an
+        # open window of departures; x is the least point at or after x0 in none of them.
+        # The time buckets are walked in order: a segment starting at a or later blocks no
+        # departure before a - d - wait, so the walk stops as soon as x lies before that
+        # bound for the segments still to come (the answer is then final).
         t_lo = ti.select(hover != 0, g, x0)
         t_hi = x_max + d + wait
         reach = me_r + pr[3] + PLAN_MARGIN_K
@@ -533,30 +580,21 @@ def _build_funcs() -> Any:
         latest = x_max
         n = 0
         overflow = 0
-        for tb in range(cell_f(t_lo, pr[1]), cell_f(t_hi, pr[1]) + 1):
-            for cx in range(
-                cell_f(ti.min(h[0], h2[0]) - reach, pr[0]),
-                cell_f(ti.max(h[0], h2[0]) + reach, pr[0]) + 1,
-            ):
-                for cy in range(
-                    cell_f(ti.min(h[1], h2[1]) - reach, pr[0]),
-                    cell_f(ti.max(h[1], h2[1]) + reach, pr[0]) + 1,
-                ):
+        x = x0
+        qt = cell_f(t_lo, pr[1])
+        qx = cell_f(ti.min(h[0], h2[0]) - reach, pr[0])
+        qy = cell_f(ti.min(h[1], h2[1]) - reach, pr[0])
+        for tb in range(qt, cell_f(t_hi, pr[1]) + 1):
+            for cx in range(qx, cell_f(ti.max(h[0], h2[0]) + reach, pr[0]) + 1):
+                for cy in range(qy, cell_f(ti.max(h[1], h2[1]) + reach, pr[0]) + 1):
                     e = head[slot_f(tb, cx, cy, mask)]
                     while e >= 0:
-                        k = ent[e, 0]
-                        uav = seg_i[k, 0]
-                        if (
-                            ent[e, 2] == tb
-                            and ent[e, 3] == cx
-                            and ent[e, 4] == cy
-                            and seg_i[k, 1] != 0
-                            and uav != me_row
-                        ):
+                        k = visit_f(ent, seg_i, e, tb, cx, cy, qt, qx, qy, me_row)
+                        if k >= 0:
                             sg = seg_f_(seg_f, k)
                             q0 = ti.Vector([sg[2], sg[3], sg[4]])
                             u = ti.Vector([sg[5], sg[6], sg[7]])
-                            rho = rho_f(radius, uav, me_r, pr[4])
+                            rho = rho_f(radius, seg_i[k, 0], me_r, pr[4])
                             if hover != 0:
                                 latest = ti.min(latest, entry_f(h, g, q0, u, sg[0], sg[1], rho))
                             w = window_f(h, vel, d, q0, u, sg[0], sg[1], rho)
@@ -576,31 +614,26 @@ def _build_funcs() -> Any:
                                     hi_w = bw[1] - d
                                     if bw[0] < bw[1]:
                                         ok = 1
-                                if ok != 0:
-                                    # a segment is listed in every cell it covers: keep each
-                                    # window once, so that WINDOWS bounds distinct windows
-                                    dup = 0
-                                    for i in range(n):
-                                        if win[i, 0] == lo_w and win[i, 1] == hi_w:
-                                            dup = 1
-                                    if dup == 0:
-                                        if n < WINDOWS:
-                                            win[n, 0] = lo_w
-                                            win[n, 1] = hi_w
-                                            n += 1
-                                        else:
-                                            overflow = 1
+                                # a window wholly before x can never matter again
+                                if ok != 0 and hi_w > x:
+                                    if n < WINDOWS:
+                                        win[n, 0] = lo_w
+                                        win[n, 1] = hi_w
+                                        n += 1
+                                    else:
+                                        overflow = 1
                         e = ent[e, 1]
-        x = x0
-        moved = 1
-        while moved != 0:
-            moved = 0
-            for i in range(n):
-                if win[i, 0] < x and x < win[i, 1]:
-                    x = win[i, 1]
-                    moved = 1
+            moved = 1
+            while moved != 0:
+                moved = 0
+                for i in range(n):
+                    if win[i, 0] < x and x < win[i, 1]:
+                        x = win[i, 1]
+                        moved = 1
+            if overflow != 0 or x > x_max or x < later_f(tb, pr[1]) - d - wait:
+                break
         result = inf
-        if overflow == 0 and x <= latest:
+        if overflow == 0 and x <= x_max and x <= latest:
             result = x
         return result
 
@@ -609,28 +642,25 @@ def _build_funcs() -> Any:
         me_row: int, me_r: float, p: Any, t_from: float, t_to: float, out: F64_1,
     ) -> Any:  # fmt: skip
         # the earliest EXITS distinct instants in (t_from, t_to] at which traffic leaves
-        # p's reach, ascending in out[0:n]; returns n
+        # p's reach, ascending in out[0:n]; returns n (the walk stops once EXITS are known
+        # that no later segment can precede: each exit is at or after its segment's start)
         n = 0
         reach = me_r + pr[3] + PLAN_MARGIN_K
         mask = ti.cast(pr[2], ti.i32)
-        for tb in range(cell_f(t_from, pr[1]), cell_f(t_to, pr[1]) + 1):
-            for cx in range(cell_f(p[0] - reach, pr[0]), cell_f(p[0] + reach, pr[0]) + 1):
-                for cy in range(cell_f(p[1] - reach, pr[0]), cell_f(p[1] + reach, pr[0]) + 1):
+        qt = cell_f(t_from, pr[1])
+        qx = cell_f(p[0] - reach, pr[0])
+        qy = cell_f(p[1] - reach, pr[0])
+        for tb in range(qt, cell_f(t_to, pr[1]) + 1):
+            for cx in range(qx, cell_f(p[0] + reach, pr[0]) + 1):
+                for cy in range(qy, cell_f(p[1] + reach, pr[0]) + 1):
                     e = head[slot_f(tb, cx, cy, mask)]
                     while e >= 0:
-                        k = ent[e, 0]
-                        uav = seg_i[k, 0]
-                        if (
-                            ent[e, 2] == tb
-                            and ent[e, 3] == cx
-                            and ent[e, 4] == cy
-                            and seg_i[k, 1] != 0
-                            and uav != me_row
-                        ):
+                        k = visit_f(ent, seg_i, e, tb, cx, cy, qt, qx, qy, me_row)
+                        if k >= 0:
                             sg = seg_f_(seg_f, k)
                             q0 = ti.Vector([sg[2], sg[3], sg[4]])
                             u = ti.Vector([sg[5], sg[6], sg[7]])
-                            rho = rho_f(radius, uav, me_r, pr[4])
+                            rho = rho_f(radius, seg_i[k, 0], me_r, pr[4])
                             t = exit_f(p, q0, u, sg[0], sg[1], rho)
                             if t_from < t and t <= t_to:
                                 # insert t into the sorted, duplicate-free out[0:n] (keep EXITS)
@@ -649,6 +679,8 @@ def _build_funcs() -> Any:
                                     out[pos] = t
                                     n = ti.min(n + 1, EXITS)
                         e = ent[e, 1]
+            if n == EXITS and out[EXITS - 1] < later_f(tb, pr[1]):
+                break
         return n
 
     return _Funcs(

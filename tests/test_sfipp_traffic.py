@@ -9,6 +9,7 @@ import pytest
 
 from dtapp import parse_scenario, validate
 from dtapp.kernels.occupancy import SoftObstacles
+from dtapp.kernels.traffic import TrafficIndex
 from dtapp.legs import SearchOptions
 from dtapp.model import Scenario, Solution, UavPath
 from dtapp.plugins.pruning import directional, no_pruning
@@ -158,3 +159,32 @@ def test_zero_conflict_paths_really_are_clear(seed: int) -> None:
         for a, c, _ in report.conflicting_pairs:
             later = max(s.fleet.index[a], s.fleet.index[c])
             assert s.fleet.ids[later] not in clear, (seed, a, c)
+
+
+def test_reference_answers_the_same_from_the_compiled_index() -> None:
+    # the solvers keep a TrafficIndex; the reference planner reads it as its NumPy store
+    s = parse_scenario(
+        b.scenario(
+            [
+                b.uav("u0", hub=(0, 5, 0), delivery=(10, 5, 0), t_init=1.0, radius=1.0),
+                b.uav("u1", hub=(5, 0, 0), delivery=(5, 10, 0), t_init=1.0, radius=1.0),
+                b.uav("u2", hub=(0, 0, 0), delivery=(10, 10, 1), t_init=2.0, radius=0.6),
+            ],
+            shape=(11, 11, 3),
+        )
+    )
+    space = search_space(s)
+    soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
+    index = TrafficIndex(s.fleet.radius, s.safety_buffer)
+    for row in (0, 1):
+        path = plan_roundtrip(s, space, row, NONE, plan_leg_reference, soft).path
+        assert path is not None
+        segments = path_segments(path, row, s.grid.voxel_size)
+        soft.insert(row, segments)
+        index.insert(row, segments)
+    from_soft = plan_roundtrip(s, space, 2, NONE, plan_leg_reference, soft)
+    from_index = plan_roundtrip(s, space, 2, NONE, plan_leg_reference, index)
+    assert from_soft.path is not None and from_index.path is not None
+    assert np.array_equal(from_soft.path.cells, from_index.path.cells)
+    assert np.array_equal(from_soft.path.times, from_index.path.times)
+    assert (from_soft.conflicts, from_soft.expanded) == (from_index.conflicts, from_index.expanded)

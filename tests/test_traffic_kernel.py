@@ -143,6 +143,7 @@ def test_removal_compacts_without_losing_paths() -> None:
     index.remove(2)  # the dead now outnumber the living: compacted
     assert index.n_dead == 0 and index.rows() == {3}
     assert index.n_seg == len(paths[3])
-    kept = index._segments_of(3)
-    assert np.allclose(kept.p1, paths[3].p1) and np.array_equal(kept.t0, paths[3].t0)
+    kept = index.segments()
+    assert np.array_equal(kept.p1, paths[3].p1) and np.array_equal(kept.t0, paths[3].t0)
+    assert np.array_equal(kept.uav, np.full(len(paths[3]), 3))
     assert math.isfinite(float(index.seg_f[: index.n_seg, 0].max()))
