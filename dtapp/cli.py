@@ -1,4 +1,4 @@
-"""The ``dtapp`` command line: ``validate``, ``generate``, ``plan`` and ``plugins``.
+"""The ``dtapp`` command line: ``validate``, ``generate``, ``plan``, ``bench`` and ``plugins``.
 
 Bad input gets one line on stderr naming the offending JSON path or flag and exit code 2,
 never a traceback; output files are written atomically. Machine-readable output (``--json``,
@@ -106,8 +106,45 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plan.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
+    bench = sub.add_parser(
+        "bench",
+        help="run a benchmark experiment or ablation (the paper's Sec. 5) into a folder",
+        description="Run every (variant, size, NFZ count, density, seed) of an experiment, each "
+        "in its own process; resumable (rows already in OUT/results.csv are skipped). Writes "
+        "OUT/results.csv, OUT/summary.md and OUT/*.png.",
+    )
+    bench.add_argument("experiment", help="exp1..exp4, an ablation name, or a TOML file")
+    bench.add_argument("--agents", type=_int_list, help="fleet sizes, e.g. 10,50")
+    bench.add_argument("--seeds", type=_positive_int, help="instances per cell (seeds 1..N)")
+    bench.add_argument("--nfz", type=_int_list, help="NFZ counts, e.g. 0,2,4")
+    bench.add_argument("--variants", type=_name_list, help="variants to run, e.g. pp,dtapp-iicr")
+    bench.add_argument("--time-limit", type=_positive, help="plan time limit per run (s)")
+    bench.add_argument("--workers", type=_positive_int, default=1, help="local runs at once")
+    bench.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786)")
+    bench.add_argument("--out", required=True, help="output folder")
+    bench.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
     sub.add_parser("plugins", help="list every registered part by kind")
     return parser
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.replace(" ", "").split(",") if v]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be integers separated by commas, got {text!r}"
+        ) from None
+    if not values:
+        raise argparse.ArgumentTypeError("must name at least one value")
+    return values
+
+
+def _name_list(text: str) -> list[str]:
+    values = [v for v in text.replace(" ", "").split(",") if v]
+    if not values:
+        raise argparse.ArgumentTypeError("must name at least one variant")
+    return values
 
 
 EXAMPLES: dict[str, tuple[str, dict[str, Any]]] = {
@@ -261,6 +298,58 @@ def _ratio(stats: Any) -> str:
     return f"{float(stats['flowtime']) / lower:.4f}" if lower > 0 else "n/a"
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from dtapp.benchmarks.harness import run_experiment
+    from dtapp.benchmarks.progress import BenchProgress
+    from dtapp.benchmarks.report import summarize
+    from dtapp.benchmarks.spec import SpecError, load
+
+    try:
+        experiment = load(args.experiment).narrowed(
+            agents=args.agents,
+            seeds=args.seeds,
+            nfz=args.nfz,
+            variants=args.variants,
+            time_limit=args.time_limit,
+        )
+    except SpecError as err:
+        print(f"dtapp bench: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        print(f"dtapp bench: error: --out: {out} is not a folder", file=sys.stderr)
+        return EXIT_USAGE
+    with BenchProgress(quiet=args.quiet) as progress:
+        try:
+            rows = run_experiment(
+                experiment,
+                out,
+                workers=args.workers,
+                scheduler=args.scheduler,
+                on_row=progress.finished,
+                on_start=progress.start,
+            )
+        except ConnectionError as err:
+            print(f"dtapp bench: error: {err}", file=sys.stderr)
+            return EXIT_UNAVAILABLE
+        except KeyboardInterrupt:
+            from dtapp.benchmarks.harness import read_results
+
+            summarize(experiment, read_results(out / "results.csv"), out)
+            print(f"dtapp bench: interrupted; finished runs are in {out}", file=sys.stderr)
+            return EXIT_INTERRUPTED
+    summarize(experiment, rows, out)
+    solved = sum(r["solved"] == "true" for r in rows)
+    print(
+        f"dtapp bench: {experiment.name}: {len(rows)} runs, {solved} solved; "
+        f"{out / 'results.csv'}, {out / 'summary.md'}",
+        file=sys.stderr,
+    )
+    return EXIT_OK
+
+
 def _cmd_plugins(args: argparse.Namespace) -> int:
     from dtapp.plugin_manager import KINDS, default_parts
 
@@ -279,6 +368,7 @@ COMMANDS = {
     "validate": _cmd_validate,
     "generate": _cmd_generate,
     "plan": _cmd_plan,
+    "bench": _cmd_bench,
     "plugins": _cmd_plugins,
 }
 

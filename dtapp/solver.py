@@ -29,7 +29,7 @@ from typing import Protocol
 import numpy as np
 
 from dtapp.config import PlanConfig
-from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, find_conflicts
+from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, Segments, find_conflicts
 from dtapp.kernels.traffic import TrafficIndex
 from dtapp.legs import LegRequest, SearchOptions, SearchSpace
 from dtapp.model import Scenario, Solution, Status, UavPath, lower_bound_times
@@ -153,6 +153,7 @@ def solve_iicr(
     order = priority_order(scenario, config.seed)
     history: list[int] = []
     iterations = 0
+    initial = 0
     best: tuple[int, dict[int, UavPath]] | None = None
     interrupted = False
     try:
@@ -163,6 +164,7 @@ def solve_iicr(
                 run.plan_one(row)
             progress.initial(k + 1, len(order))
         pairs = _all_pairs(run)
+        initial = len(pairs)
         best = (len(pairs), dict(run.paths))
         graph, first = _graph(pairs)
         index = _index(run)
@@ -184,7 +186,7 @@ def solve_iicr(
     except KeyboardInterrupt:
         interrupted = True
     paths = best[1] if best is not None else dict(run.paths)
-    return _solution(run, paths, iterations, history, interrupted)
+    return _solution(run, paths, iterations, history, interrupted, initial)
 
 
 def _index(run: _Run) -> ConflictIndex:
@@ -315,7 +317,12 @@ def solve_pp(
 
 
 def _solution(
-    run: _Run, paths: dict[int, UavPath], iterations: int, history: list[int], interrupted: bool
+    run: _Run,
+    paths: dict[int, UavPath],
+    iterations: int,
+    history: list[int],
+    interrupted: bool,
+    conflicts_initial: int = 0,
 ) -> Solution:
     scenario = run.scenario
     fleet = scenario.fleet
@@ -333,6 +340,7 @@ def _solution(
         "iterations": iterations,
         "conflicts": len(pairs),
         "conflicts_history": history,
+        "conflicts_initial": conflicts_initial,
         "flowtime": flowtime,
         "lower_bound": float(lower_bound_times(fleet, scenario.grid.voxel_size)[rows].sum()),
         "takeoff_delay": {
@@ -386,17 +394,20 @@ def plan(
 
 
 def warm_up(scenario: Scenario, leg_planner: LegPlanner) -> float:
-    """Run one trivial leg so that kernel compilation is not counted as planning time."""
+    """Run two trivial legs, alone and beside traffic, so that loading or compiling the
+    kernels (the traffic kernel's load alone takes seconds) is not counted as planning."""
     started = time.perf_counter()
     fleet = scenario.fleet
     if len(fleet):
         hub = tuple(int(c) for c in fleet.hub[0])
         request = LegRequest(start=hub, goal=hub, depart=1.0, speed=1.0, exempt=(hub,))  # type: ignore[arg-type]
-        leg_planner(
-            search_space(scenario),
-            request,
-            SearchOptions(default_parts()["pruning"].create("none")),
-            None,
-            -1,
-        )
+        space = search_space(scenario)
+        options = SearchOptions(default_parts()["pruning"].create("none"))
+        leg_planner(space, request, options, None, -1)
+        # one segment of UAV 0, far from the hub in time: the index is busy, nobody is met
+        traffic = TrafficIndex(fleet.radius, scenario.safety_buffer)
+        point = np.array([hub], np.float64) * scenario.grid.voxel_size
+        far = Segments(np.zeros(1, np.int32), np.array([1e6]), np.array([1e6 + 1]), point, point)
+        traffic.insert(0, far)
+        leg_planner(space, request, options, traffic, -1)
     return time.perf_counter() - started

@@ -1,0 +1,64 @@
+"""One benchmark run in its own process: generate the instance, plan it, validate the plan.
+
+``python -m dtapp.benchmarks.worker`` reads one task (JSON) on stdin and prints one result row
+(JSON) as its last line of stdout. Running every run in a fresh interpreter isolates its
+memory (``peak_rss_mb`` is this process's peak) and its timing; the plan is never trusted:
+``solved`` needs the solver's status *and* :func:`dtapp.validate`'s verdict.
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import sys
+import time
+from typing import Any
+
+from dtapp.config import PlanConfig
+from dtapp.plugin_manager import default_parts
+from dtapp.solver import plan
+from dtapp.validate import validate
+
+
+def run(task: dict[str, Any]) -> dict[str, Any]:
+    """The result row of ``task`` (see :mod:`dtapp.benchmarks.harness` for the fields)."""
+    started = time.perf_counter()
+    generator = default_parts()["generator"].create(task["generator"])
+    scenario = generator.generate(generator.config_type(**task["generator_options"]))
+    config = PlanConfig(**task["config"])
+    solution = plan(scenario, config)
+    report = validate(scenario, solution)
+    stats = solution.stats
+    delays = stats["takeoff_delay"]
+    history = list(stats.get("conflicts_history", []))
+    return {
+        "status": solution.status,
+        "solved": bool(solution.status == "solved" and report.valid),
+        "validated": bool(report.valid),
+        "runtime_s": float(stats["runtime_s"]),
+        "compile_s": float(stats.get("compile_s", 0.0)),
+        "flowtime": float(stats["flowtime"]),
+        "lower_bound": float(stats["lower_bound"]),
+        "delay_p50": float(delays["median"]),
+        "delay_p95": float(delays["p95"]),
+        "rejected": len(solution.rejected),
+        "iterations": int(stats["iterations"]),
+        "conflicts_initial": int(stats.get("conflicts_initial", history[0] if history else 0)),
+        "conflicts_final": int(stats["conflicts"]),
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "wall_s": time.perf_counter() - started,
+        "reason": ""
+        if report.valid
+        else f"invalid plan: {', '.join(sorted(report.rules_broken()))}",
+    }
+
+
+def main() -> None:
+    task = json.loads(sys.stdin.read())
+    row = run(task)
+    sys.stdout.write("\n" + json.dumps(row) + "\n")
+    sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()
