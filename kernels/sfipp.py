@@ -151,7 +151,9 @@ CLOSED_LABELS = 4
 _S_OPEN_G, _S_OPEN_U, _S_LAB_G = 0, 1, 2
 _S_LAB_U = _S_LAB_G + CLOSED_LABELS
 _S_COUNT = _S_LAB_U + CLOSED_LABELS
-_SLOT_COLS = _S_COUNT + 1
+_S_BOUND = _S_COUNT
+"""Offset from a label's until column to its flag: 1 when the value is only a lower bound."""
+_SLOT_COLS = _S_BOUND + _S_LAB_U + CLOSED_LABELS
 """Per (state, bucket) label row: the best open node's ``(g, free_until)``, the closed
 labels' ``g`` then ``free_until`` values, the number of closed labels (``free_until`` NaN
 while not yet computed)."""
@@ -545,7 +547,10 @@ def _kernels() -> _Kernels:
         # with g1 <= g <= until. Without a slot in this generation the state has no label.
         # A label's until = free_until(p, g1, horizon) is computed on the first test that
         # needs it and kept (NaN: not yet): it lies in [g1, g1 + horizon] (horizon >= 0), so
-        # g <= g1 and g > g1 + horizon decide alone. The on-ground root's until is inf.
+        # g <= g1 and g > g1 + horizon decide alone. Otherwise only "until >= g?" matters, so
+        # the walk stops at g: it finds the exact until (< g) or proves until >= g, and the
+        # label keeps that lower bound (flag 1), extended when a later g asks. Decisions are
+        # the reference's, with far shorter walks. The on-ground root's until is inf.
         r = 0
         if mark[st, 0] == gen:
             base = (-1 - mark[st, 1]) * BUCKETS
@@ -567,15 +572,24 @@ def _kernels() -> _Kernels:
                             g1 = tslot[row, _S_OPEN_G]
                     if col >= 0:
                         until = tslot[row, col]
-                        if not ti.math.isnan(until):
+                        lower = tslot[row, col + _S_BOUND] != 0.0
+                        if not ti.math.isnan(until) and (g <= until or not lower):
                             if g <= until:
                                 r = 1
                         elif bounded and g <= g1:
                             r = 1
-                        elif not (bounded and g > g1 + horizon):
+                        elif not bounded:
                             until = fn.free_until(seg_f, seg_i, ent, head, radius, pr, me_row,
-                                                  me_r, p, g1, horizon)  # fmt: skip
+                                                  me_r, p, g1, g1 + horizon)  # fmt: skip
                             tslot[row, col] = until
+                            tslot[row, col + _S_BOUND] = 0.0
+                            if g <= until:
+                                r = 1
+                        elif g <= g1 + horizon:
+                            until = fn.free_until(seg_f, seg_i, ent, head, radius, pr, me_row,
+                                                  me_r, p, g1, g)  # fmt: skip
+                            tslot[row, col] = until
+                            tslot[row, col + _S_BOUND] = ti.select(until >= g, 1.0, 0.0)
                             if g <= until:
                                 r = 1
                     lab += 1
@@ -721,10 +735,12 @@ def _kernels() -> _Kernels:
                         # nobody; the open node's value if it is this node; else computed
                         # when first needed
                         until = ti.math.nan
+                        lower = 0.0
                         if takeoff == -ti.math.inf:
                             until = ti.math.inf
                         elif tslot[row, _S_OPEN_G] == g:
                             until = tslot[row, _S_OPEN_U]
+                            lower = tslot[row, _S_OPEN_U + _S_BOUND]
                         # remember it, round robin over the last CLOSED_LABELS
                         count = ti.cast(tslot[row, _S_COUNT], ti.i32)
                         lab = ti.cast(expanded % CLOSED_LABELS, ti.i32)
@@ -733,6 +749,7 @@ def _kernels() -> _Kernels:
                             tslot[row, _S_COUNT] = ti.cast(count + 1, ti.f64)
                         tslot[row, _S_LAB_G + lab] = g
                         tslot[row, _S_LAB_U + lab] = until
+                        tslot[row, _S_LAB_U + lab + _S_BOUND] = lower
                         expanded += 1
                         if cf == goal_f:
                             status = _FOUND

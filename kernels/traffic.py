@@ -533,18 +533,18 @@ def _build_funcs() -> Any:
 
     def free_until(
         seg_f: F64_2, seg_i: I32_2, ent: I32_2, head: I32_1, radius: F64_1, pr: Any,
-        me_row: int, me_r: float, p: Any, g: float, horizon: float,
+        me_row: int, me_r: float, p: Any, g: float, t_end: float,
     ) -> Any:  # fmt: skip
-        # the first time >= g that another UAV comes within reach of p (at most g + horizon);
-        # the time buckets are walked in order and the walk stops once no later segment can
-        # come earlier (each entry time is at or after its segment's start)
-        until = g + horizon
+        # the first time >= g that another UAV comes within reach of p, or t_end if that is
+        # earlier; the time buckets are walked in order and the walk stops once no later
+        # segment can come earlier (each entry time is at or after its segment's start)
+        until = t_end
         reach = me_r + pr[3] + PLAN_MARGIN_K
         mask = ti.cast(pr[2], ti.i32)
         qt = cell_f(g, pr[1])
         qx = cell_f(p[0] - reach, pr[0])
         qy = cell_f(p[1] - reach, pr[0])
-        for tb in range(qt, cell_f(g + horizon, pr[1]) + 1):
+        for tb in range(qt, cell_f(t_end, pr[1]) + 1):
             for cx in range(qx, cell_f(p[0] + reach, pr[0]) + 1):
                 for cy in range(qy, cell_f(p[1] + reach, pr[0]) + 1):
                     e = head[slot_f(tb, cx, cy, mask)]
@@ -782,7 +782,7 @@ def _kernels() -> _Kernels:
                                           h2, g, hover, x, d, cases[i, 10], cases[i, 12],
                                           win)  # fmt: skip
             out[i, 2] = fn.free_until(seg_f, seg_i, ent, head, radius, pr, me_row, me_r, h, g,
-                                      cases[i, 11])  # fmt: skip
+                                      g + cases[i, 11])  # fmt: skip
             out[i, 3] = fn.hover_count(seg_f, seg_i, ent, head, radius, mark, pr, me_row, me_r,
                                        h, g, cases[i, 12], stamp0 + 2 * i + 1)  # fmt: skip
             k = fn.exits(seg_f, seg_i, ent, head, radius, pr, me_row, me_r, h, g,
