@@ -12,6 +12,7 @@ import json
 import resource
 import sys
 import time
+from collections.abc import Collection
 from typing import Any
 
 from dtapp.config import PlanConfig
@@ -28,13 +29,17 @@ def run(task: dict[str, Any]) -> dict[str, Any]:
     config = PlanConfig(**task["config"])
     solution = plan(scenario, config)
     report = validate(scenario, solution)
+    # a failed plan (time limit with conflicts left) breaks separation by definition; it is
+    # validated when nothing else is wrong (its claimed conflict count included)
+    broken = report.rules_broken()
+    validated = report.valid or (solution.status == "failed" and broken == {"separation"})
     stats = solution.stats
     delays = stats["takeoff_delay"]
     history = list(stats.get("conflicts_history", []))
     return {
         "status": solution.status,
         "solved": bool(solution.status == "solved" and report.valid),
-        "validated": bool(report.valid),
+        "validated": bool(validated),
         "runtime_s": float(stats["runtime_s"]),
         "compile_s": float(stats.get("compile_s", 0.0)),
         "flowtime": float(stats["flowtime"]),
@@ -47,10 +52,18 @@ def run(task: dict[str, Any]) -> dict[str, Any]:
         "conflicts_final": int(stats["conflicts"]),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "wall_s": time.perf_counter() - started,
-        "reason": ""
-        if report.valid
-        else f"invalid plan: {', '.join(sorted(report.rules_broken()))}",
+        "reason": _reason(solution.status, validated, broken, stats, len(solution.rejected)),
     }
+
+
+def _reason(
+    status: str, validated: bool, broken: Collection[str], stats: Any, rejected: int
+) -> str:
+    if not validated:
+        return f"invalid plan: {sorted(broken)}"
+    if status == "solved":
+        return ""
+    return f"{status}: {stats['conflicts']} conflicting pairs left, {rejected} UAVs rejected"
 
 
 def main() -> None:
