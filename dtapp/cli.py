@@ -54,6 +54,7 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from dtapp.config import PlanConfig
     from dtapp.plugin_manager import default_parts
 
     parts = default_parts()
@@ -97,6 +98,18 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--max-iterations", type=_non_negative_int, default=None, help="LNS cap")
     plan.add_argument(
         "--heuristic", choices=["octile", "euclidean"], default="octile", help="leg heuristic"
+    )
+    plan.add_argument(
+        "--heuristic-weight",
+        type=float,
+        default=PlanConfig.heuristic_weight,
+        help="w >= 1 in the leg search's order (c, g + w h); 1: the paper's order",
+    )
+    plan.add_argument(
+        "--max-traffic-wait",
+        type=float,
+        default=PlanConfig.max_traffic_wait,
+        help="longest wait for traffic before one move, s (0: the paper's waits only)",
     )
     plan.add_argument(
         "--acceptance",
@@ -274,6 +287,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             time_limit=args.time_limit,
             seed=args.seed,
             max_iterations=args.max_iterations,
+            heuristic_weight=args.heuristic_weight,
+            max_traffic_wait=args.max_traffic_wait,
         )
     except ValueError as err:
         raise DtappError(str(err)) from None

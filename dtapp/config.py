@@ -46,6 +46,9 @@ class PlanConfig:
     """Cap on LNS iterations (with a seed, makes a run reproducible whatever the machine)."""
     max_traffic_wait: float = 120.0
     """Longest wait for traffic the leg search considers before one move (seconds)."""
+    heuristic_weight: float = 1.0
+    """Weight ``w >= 1`` of the heuristic in the leg search's order ``(c, g + w h)`` (1: the
+    paper's order; see :class:`~dtapp.legs.SearchOptions`)."""
 
     def __post_init__(self) -> None:
         if self.neighbourhood_size < 1:
@@ -54,5 +57,9 @@ class PlanConfig:
             raise ValueError(f"--time-limit: must be > 0, got {self.time_limit}")
         if self.max_iterations is not None and self.max_iterations < 0:
             raise ValueError(f"--max-iterations: must be >= 0, got {self.max_iterations}")
+        if not self.heuristic_weight >= 1.0:
+            raise ValueError(f"--heuristic-weight: must be >= 1, got {self.heuristic_weight}")
+        if not self.max_traffic_wait >= 0.0:
+            raise ValueError(f"--max-traffic-wait: must be >= 0, got {self.max_traffic_wait}")
         if self.seed < 0:
             raise ValueError(f"--seed: must be >= 0, got {self.seed}")

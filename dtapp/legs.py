@@ -72,6 +72,12 @@ class SearchOptions:
     max_expansions: int = 50_000_000
     max_traffic_wait: float = 120.0
     """Longest wait (s) the search considers to let soft obstacles pass before a move."""
+    heuristic_weight: float = 1.0
+    """Weight ``w >= 1`` of the heuristic in the search order, ``(c, g + w h)``: 1 is the
+    paper's order (earliest arrival among the fewest conflicts); above 1 the arrival is at
+    most ``w`` times the optimal remaining flight time later, and far fewer states are
+    expanded when traffic forces delays. Deadline and endurance pruning use the plain
+    (admissible) ``g + h`` whatever the weight."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -195,6 +195,7 @@ def plan_leg_kernel(
         radius=request.radius,
         goal_wait=request.goal_wait,
         max_traffic_wait=options.max_traffic_wait,
+        heuristic_weight=options.heuristic_weight,
     )
     return LegResult(
         outcome.status,

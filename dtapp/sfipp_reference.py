@@ -307,7 +307,8 @@ def plan_leg_reference(
         return False
 
     seq = 0
-    heap = [(0, 0, request.depart + h(start_cell), -request.depart, seq, 0)]
+    weight = options.heuristic_weight
+    heap = [(0, 0, request.depart + weight * h(start_cell), -request.depart, seq, 0)]
     pruned_deadline = pruned_endurance = False
     expanded = 0
 
@@ -343,7 +344,7 @@ def plan_leg_reference(
         parent.append(n)
         interval_end.append(e)
         seq += 1
-        heapq.heappush(heap, (c_new, 0, f2, -g2, seq, len(cells) - 1))
+        heapq.heappush(heap, (c_new, 0, g2 + weight * h(nxt), -g2, seq, len(cells) - 1))
 
     def relax(n: int, js: list[int]) -> None:
         c, g, i_end = cells[n], arrival[n], interval_end[n]
@@ -405,7 +406,7 @@ def plan_leg_reference(
         relax(n, promising)
         if policy == "defer" and len(promising) < len(valid):
             seq += 1
-            heapq.heappush(heap, (c_n, 1, arrival[n] + h(c), -arrival[n], seq, n))
+            heapq.heappush(heap, (c_n, 1, arrival[n] + weight * h(c), -arrival[n], seq, n))
     status: LegStatus = (
         "deadline" if pruned_deadline else "endurance" if pruned_endurance else "unreachable"
     )

@@ -102,6 +102,7 @@ def _start(scenario: Scenario, config: PlanConfig, parts: Parts) -> _Run:
         pruning=parts["pruning"].create(config.pruning),
         heuristic=config.heuristic,
         max_traffic_wait=config.max_traffic_wait,
+        heuristic_weight=config.heuristic_weight,
     )
     return _Run(
         scenario=scenario,

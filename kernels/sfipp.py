@@ -134,6 +134,7 @@ _I_EXEMPT = _I_NEED + 26  # n_ex voxels
     _F_HORIZON, _F_GOAL_WAIT, _F_RADIUS,
 ) = range(12)  # fmt: skip
 _F_PR = 12  # traffic grid: cell, bucket, slot mask, reach of the others, safety buffer
+_F_WEIGHT = 17  # heuristic weight of the search order (the limits use the plain heuristic)
 _F_DUR = 24  # 26 move durations
 _F_LEN = _F_DUR + 26
 
@@ -375,6 +376,7 @@ def _kernels() -> _Kernels:
             on_ground = ti.cast(ints[_I_ON_GROUND], ti.i32)
             ca = floats[_F_CA]
             cb = floats[_F_CB]
+            weight = floats[_F_WEIGHT]
             nyz = ny * nz
             gx = goal_f // nyz
             gy = (goal_f // nz) % ny
@@ -395,7 +397,7 @@ def _kernels() -> _Kernels:
                 start_f // nyz, (start_f // nz) % ny, start_f % nz, gx, gy, gz, kind, ca, cb,
                 vs, speed,
             )  # fmt: skip
-            size = push_f(heap_i, heap_f, 0, 0, depart + h0, depart, 0, 0)
+            size = push_f(heap_i, heap_f, 0, 0, depart + weight * h0, depart, 0, 0)
             expanded = ti.cast(0, ti.i64)
             status = _EXHAUSTED
             goal_node = -1
@@ -504,7 +506,7 @@ def _kernels() -> _Kernels:
                         node_f[n_nodes, 2] = e_end
                         node_f[n_nodes, 3] = t0
                         seq += 1
-                        size = push_f(heap_i, heap_f, size, 0, f2, g2, seq, n_nodes)
+                        size = push_f(heap_i, heap_f, size, 0, g2 + weight * hn, g2, seq, n_nodes)
                         n_nodes += 1
                 if tier == 0 and policy == 1 and mv[2] != mv[1]:
                     if size >= hcap:
@@ -512,7 +514,7 @@ def _kernels() -> _Kernels:
                     elif status == _EXHAUSTED:
                         seq += 1
                         hc = heur_f(cx, cy, cz, gx, gy, gz, kind, ca, cb, vs, speed)
-                        size = push_f(heap_i, heap_f, size, 1, g + hc, g, seq, n)
+                        size = push_f(heap_i, heap_f, size, 1, g + weight * hc, g, seq, n)
 
             length = 0
             if status == _FOUND:
@@ -665,6 +667,7 @@ def _kernels() -> _Kernels:
             budget = floats[_F_BUDGET]
             ca = floats[_F_CA]
             cb = floats[_F_CB]
+            weight = floats[_F_WEIGHT]
             horizon = floats[_F_HORIZON]
             goal_wait = floats[_F_GOAL_WAIT]
             me_r = floats[_F_RADIUS]
@@ -693,7 +696,7 @@ def _kernels() -> _Kernels:
             n_slots = 0
             seq = 0
             h0 = heur_f(sx, sy, sz, gx, gy, gz, kind, ca, cb, vs, speed)
-            size = push_f(heap_i, heap_f, 0, 0, depart + h0, depart, 0, 0)
+            size = push_f(heap_i, heap_f, 0, 0, depart + weight * h0, depart, 0, 0)
             expanded = ti.cast(0, ti.i64)
             status = _EXHAUSTED
             goal_node = -1
@@ -892,7 +895,8 @@ def _kernels() -> _Kernels:
                                 node_f[n_nodes, 2] = e_end
                                 node_f[n_nodes, 3] = t0
                                 seq += 1
-                                size = push_f(heap_i, heap_f, size, c_new * 2, f2, g2, seq, n_nodes)
+                                size = push_f(heap_i, heap_f, size, c_new * 2, g2 + weight * hn, g2,
+                                              seq, n_nodes)  # fmt: skip
                                 n_nodes += 1
                 if tier == 0 and policy == 1 and mv[2] != mv[1]:
                     if size >= hcap:
@@ -901,7 +905,7 @@ def _kernels() -> _Kernels:
                         seq += 1
                         hc = heur_f(cx, cy, cz, gx, gy, gz, kind, ca, cb, vs, speed)
                         tier1 = cn * 2 + 1
-                        size = push_f(heap_i, heap_f, size, tier1, g + hc, g, seq, n)
+                        size = push_f(heap_i, heap_f, size, tier1, g + weight * hc, g, seq, n)
 
             length = 0
             if status == _FOUND:
@@ -1110,6 +1114,7 @@ class CompiledSearch:
         radius: float = 0.0,
         goal_wait: float = 0.0,
         max_traffic_wait: float = 120.0,
+        heuristic_weight: float = 1.0,
     ) -> SearchOutcome:
         """One leg, from ``start`` at ``depart`` to the first arrival at ``goal``.
 
@@ -1150,6 +1155,7 @@ class CompiledSearch:
         ints[_I_EXEMPT:] = ex_flat
         floats = np.zeros(_F_LEN, np.float64)
         floats[_F_DEPART] = depart
+        floats[_F_WEIGHT] = heuristic_weight
         floats[_F_VS] = self.voxel_size
         floats[_F_SPEED] = speed
         floats[_F_DMIN] = self.voxel_size / speed

@@ -143,6 +143,10 @@ def test_plan_bad_input_writes_nothing(tmp_path: Path, files: tuple[Path, Path])
     r = dtapp("plan", str(files[0]), "-o", str(out), "--planner", "astar")
     assert r.returncode == 2 and "--planner: unknown planner 'astar'" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
+    for flag, value in (("--heuristic-weight", "0.5"), ("--max-traffic-wait", "-1")):
+        r = dtapp("plan", str(files[0]), "-o", str(out), flag, value)
+        assert r.returncode == 2 and f"{flag}: must be >= " in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
 
 
 def test_plan_interrupted_writes_the_best_plan(tmp_path: Path) -> None:

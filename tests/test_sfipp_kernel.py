@@ -95,6 +95,8 @@ def random_instance(seed: int) -> tuple[SearchSpace, list[tuple[LegRequest, Sear
             RULES[int(rng.integers(3))](),
             "octile" if rng.random() < 0.5 else "euclidean",
             max_expansions=int(rng.integers(1, 40)) if rng.random() < 0.05 else 50_000_000,
+            # every third request orders by g + 1.3 h (no draw: the instances stay as they were)
+            heuristic_weight=1.3 if len(requests) % 3 == 2 else 1.0,
         )
         request = LegRequest(
             start,
@@ -441,6 +443,7 @@ def test_random_legs_against_traffic_agree() -> None:
                 "octile" if rng.random() < 0.5 else "euclidean",
                 max_expansions=int(rng.integers(1, 40)) if rng.random() < 0.1 else 50_000_000,
                 max_traffic_wait=float(rng.choice([10.0, 30.0])),
+                heuristic_weight=1.5 if i % 3 == 1 else 1.0,
             )
             me = int(rng.integers(-1, len(s.fleet)))
             what = f"seed {seed}, request {i}: {request}, row {me}"
