@@ -16,9 +16,7 @@ import datetime as dt
 import json
 import math
 import os
-import platform
 import statistics
-import subprocess
 import time
 from pathlib import Path
 
@@ -27,6 +25,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.sparse.csgraph import dijkstra
 
+from dtapp.benchmarks.harness import cpu_model
 from dtapp.kernels.conflicts import (
     ConflictIndex,
     Segments,
@@ -139,17 +138,6 @@ def make_fleet(agents: int, seed: int) -> tuple[Segments, NDArray[np.float64], d
         "uavs_flying": len(uav_p),
     }
     return segments, radius, info
-
-
-def cpu_model() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-    except (OSError, subprocess.CalledProcessError):
-        return platform.processor() or "unknown"
-    for line in out.splitlines():
-        if line.startswith("Model name:"):
-            return line.split(":", 1)[1].strip()
-    return "unknown"
 
 
 def main() -> None:

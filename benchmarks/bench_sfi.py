@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from dtapp.benchmarks.harness import cpu_model
 from dtapp.kernels.sfi import NfzSpec, build_safe_intervals
 
 MOVINGAI_SHAPE = (700, 1000, 100)
@@ -114,17 +115,6 @@ def run_cold(name: str, cache: str | None) -> dict[str, Any]:
     ).stdout
     result: dict[str, Any] = json.loads(out.strip().splitlines()[-1])
     return result
-
-
-def cpu_model() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-    except (OSError, subprocess.CalledProcessError):
-        return platform.processor() or "unknown"
-    for line in out.splitlines():
-        if line.startswith("Model name:"):
-            return line.split(":", 1)[1].strip()
-    return "unknown"
 
 
 def summary(runs: list[float]) -> dict[str, Any]:

@@ -62,17 +62,20 @@ validation) before it is killed and recorded as timed out."""
 Row = dict[str, Any]
 
 
-def machine() -> str:
-    """CPU model and core count, e.g. ``Intel(R) Xeon(R) Processor, 2 cores``."""
-    model = platform.processor() or platform.machine()
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``), else what :mod:`platform` knows."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
+                return line.split(":", 1)[1].strip()
     except OSError:
         pass
-    return f"{model}, {os.cpu_count()} cores"
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def machine() -> str:
+    """CPU model and core count, e.g. ``Intel(R) Xeon(R) Processor, 2 cores``."""
+    return f"{cpu_model()}, {os.cpu_count()} cores"
 
 
 def task_payload(task: Task) -> dict[str, Any]:

@@ -3,29 +3,27 @@
 from __future__ import annotations
 
 from types import TracebackType
+from typing import Self
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    ProgressColumn,
+    TextColumn,
+    TimeElapsedColumn,
+)
 
 
-class RichProgress:
-    """A :class:`dtapp.solver.Progress` drawn with rich on stderr (nothing when ``quiet``)."""
+class StderrBars:
+    """A rich progress display on stderr (nothing when ``quiet``), used as a context."""
 
-    def __init__(self, total: int, *, quiet: bool = False) -> None:
+    def __init__(self, *columns: ProgressColumn, quiet: bool = False) -> None:
         self.quiet = quiet
-        self._bar = Progress(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            console=Console(stderr=True),
-            transient=False,
-            disable=quiet,
-        )
-        self._initial = self._bar.add_task("initial plan", total=total)
-        self._repair = self._bar.add_task("repair", total=None, visible=False)
+        self._bar = Progress(*columns, console=Console(stderr=True), disable=quiet)
 
-    def __enter__(self) -> RichProgress:
+    def __enter__(self) -> Self:
         self._bar.__enter__()
         return self
 
@@ -36,6 +34,21 @@ class RichProgress:
         trace: TracebackType | None,
     ) -> None:
         self._bar.__exit__(kind, error, trace)
+
+
+class RichProgress(StderrBars):
+    """A :class:`dtapp.solver.Progress` drawn with rich on stderr (nothing when ``quiet``)."""
+
+    def __init__(self, total: int, *, quiet: bool = False) -> None:
+        super().__init__(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            quiet=quiet,
+        )
+        self._initial = self._bar.add_task("initial plan", total=total)
+        self._repair = self._bar.add_task("repair", total=None, visible=False)
 
     def initial(self, planned: int, total: int) -> None:
         self._bar.update(self._initial, completed=planned, total=total)
