@@ -19,7 +19,8 @@ from dtapp.kernels.sfi import SafeIntervals
 from dtapp.pruning import PruningTable
 
 Heuristic = Literal["octile", "euclidean"]
-LegStatus = Literal["found", "unreachable", "deadline", "endurance"]
+LegStatus = Literal["found", "unreachable", "deadline", "endurance", "budget"]
+"""``budget``: the search stopped at ``SearchOptions.max_expansions`` (it proved nothing)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -53,6 +53,8 @@ class RoundtripResult:
     legs_planned: int
     conflicts: int = 0
     """Soft conflicts of the path (sum over its legs, see :mod:`dtapp.sfipp_reference`)."""
+    stopped: bool = False
+    """A leg search hit ``SearchOptions.max_expansions``: nothing is proven (try a larger cap)."""
 
 
 def takeoff_candidates(scenario: Scenario, t_init: float) -> list[float]:
@@ -112,6 +114,8 @@ def plan_roundtrip(
         )
         expanded += out.expanded
         legs += 1
+        if out.status == "budget":
+            return RoundtripResult(None, _reason(out, "outbound"), expanded, legs, stopped=True)
         if not out.found:
             reason = _reason(out, "outbound")
             if out.status == "unreachable":
@@ -136,6 +140,8 @@ def plan_roundtrip(
         )
         expanded += back.expanded
         legs += 1
+        if back.status == "budget":
+            return RoundtripResult(None, _reason(back, "return"), expanded, legs, stopped=True)
         if back.found:
             path = _path(fleet.ids[row], [out, back])
             return RoundtripResult(path, "", expanded, legs, out.conflicts + back.conflicts)
@@ -150,6 +156,7 @@ def _reason(leg: LegResult, which: str) -> str:
         "unreachable": f"the {which} leg's goal cannot be reached",
         "deadline": "no path meets the deadline",
         "endurance": "no path meets the endurance",
+        "budget": f"the {which} leg's search stopped at its expansion cap",
     }.get(leg.status, leg.status)
 
 

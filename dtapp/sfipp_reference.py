@@ -394,7 +394,7 @@ def plan_leg_reference(
                 rows = _backtrack(n, cells, arrival, departed, parent, request.on_ground)
                 return LegResult("found", *rows, expanded, seq + 1, c_n)
             if expanded >= options.max_expansions:
-                break
+                return LegResult("budget", _EMPTY_CELLS, _EMPTY_TIMES, expanded, seq + 1)
         valid = [j for j in range(26) if passable(c, j)]
         sector = int(sector_index(goal - np.asarray(c)))
         promising = [j for j in valid if keep[sector, j] or _is(c, j, goal_cell)]

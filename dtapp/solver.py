@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -38,6 +38,9 @@ from dtapp.repair import RepairState
 from dtapp.roundtrip import LegPlanner, plan_roundtrip, search_space
 from dtapp.segments import fleet_segments, path_segments
 from dtapp.tolerances import SEPARATION_TOL
+
+FIRST_EXPANSION_CAP = 250_000
+"""Expansions a leg search may take before the time limit is checked again (then 4x more)."""
 
 
 class Progress(Protocol):
@@ -77,10 +80,23 @@ class _Run:
         return time.perf_counter() - self.started
 
     def plan_one(self, row: int) -> UavPath | None:
-        result = plan_roundtrip(
-            self.scenario, self.space, row, self.options, self.leg_planner, self.soft
-        )
-        self.expanded += result.expanded
+        # Leg searches are capped so that the time limit is checked between tries: a capped
+        # try that proved nothing is repeated with a 4x cap (same result as one uncapped
+        # search, at most a third more work) unless its likely cost overruns the limit.
+        cap = min(FIRST_EXPANSION_CAP, self.options.max_expansions)
+        while True:
+            started = time.perf_counter()
+            options = replace(self.options, max_expansions=cap)
+            result = plan_roundtrip(
+                self.scenario, self.space, row, options, self.leg_planner, self.soft
+            )
+            self.expanded += result.expanded
+            if not result.stopped or cap >= self.options.max_expansions:
+                break
+            cap = min(4 * cap, self.options.max_expansions)
+            if self.elapsed() + 4 * (time.perf_counter() - started) > self.config.time_limit:
+                self.rejected[row] = "not planned within the time limit"
+                return None
         if result.path is None:
             self.rejected[row] = result.reason
             return None

@@ -104,7 +104,7 @@ OFFSETS: NDArray[np.int64] = np.array(
 )
 """The 26 moves in expansion order (equal to ``dtapp.pruning.OFFSETS``; a test checks)."""
 
-SearchStatus = Literal["found", "unreachable", "deadline", "endurance"]
+SearchStatus = Literal["found", "unreachable", "deadline", "endurance", "budget"]
 Policy = Literal["fallback", "defer"]
 HeuristicKind = Literal["octile", "euclidean"]
 
@@ -138,7 +138,7 @@ _F_WEIGHT = 17  # heuristic weight of the search order (the limits use the plain
 _F_DUR = 24  # 26 move durations
 _F_LEN = _F_DUR + 26
 
-_EXHAUSTED, _FOUND, _FULL_NODES, _FULL_HEAP, _FULL_SLOTS = 0, 1, 2, 3, 4
+_EXHAUSTED, _FOUND, _FULL_NODES, _FULL_HEAP, _FULL_SLOTS, _BUDGET = 0, 1, 2, 3, 4, 5
 
 _INDEX_LIMIT = (1 << 31) - 1
 _C_SHIFT = 30
@@ -426,6 +426,7 @@ def _kernels() -> _Kernels:
                             goal_node = n
                             break
                         if expanded >= max_exp:
+                            status = _BUDGET
                             break
                 if go == 0:
                     continue
@@ -760,6 +761,7 @@ def _kernels() -> _Kernels:
                             goal_c = cn
                             break
                         if expanded >= max_exp:
+                            status = _BUDGET
                             break
                 if go == 0:
                     continue
@@ -1127,7 +1129,7 @@ class CompiledSearch:
         :param on_ground: the UAV waits on the ground at ``start`` until its first move; the
             endurance limit is then also ``take-off + airborne_budget`` and the rows begin at
             the take-off time.
-        :param max_expansions: stop (status from the limits met so far) after this many.
+        :param max_expansions: stop after this many (status ``budget``: nothing is proven).
         :param traffic: the other UAVs' paths (soft obstacles); ``None`` or an index without
             a living segment searches with hard constraints only (another kernel). Its
             ``mark`` array is used as scratch: one search at a time per index.
@@ -1246,7 +1248,9 @@ class CompiledSearch:
         expanded, generated = int(out[_O_EXPANDED]), int(out[_O_GENERATED])
         if int(out[_O_STATUS]) != _FOUND:
             status: SearchStatus = (
-                "deadline"
+                "budget"
+                if int(out[_O_STATUS]) == _BUDGET
+                else "deadline"
                 if out[_O_DEADLINE]
                 else "endurance"
                 if out[_O_ENDURANCE]

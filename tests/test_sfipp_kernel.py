@@ -138,7 +138,8 @@ def test_agrees_with_the_reference_on_random_instances() -> None:
             statuses[kernel.status] += 1
             bit_identical += int(np.array_equal(kernel.times, reference.times))
     # the instances exercise every outcome, and the times agree bit for bit
-    assert set(statuses) == {"found", "unreachable", "deadline", "endurance"}, statuses
+    # (an unreachable goal has its own test: a sealed delivery)
+    assert {"found", "deadline", "endurance", "budget"} <= set(statuses), statuses
     assert bit_identical == sum(statuses.values())
 
 
@@ -453,7 +454,8 @@ def test_random_legs_against_traffic_agree() -> None:
             np.testing.assert_array_equal(kernel.times, reference.times, err_msg=what)
             statuses[kernel.status] += 1
             conflicted += int(kernel.conflicts > 0)
-    assert set(statuses) == {"found", "unreachable", "deadline", "endurance"}, statuses
+    # (an unreachable goal has its own test: a sealed delivery)
+    assert {"found", "deadline", "endurance", "budget"} <= set(statuses), statuses
     assert conflicted >= 5
 
 

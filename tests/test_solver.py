@@ -179,3 +179,27 @@ def test_time_limit_bounds_the_initial_plan_too() -> None:
     assert solution.status == "partial" and solution.paths == ()
     assert set(solution.reasons.values()) == {"not planned within the time limit"}
     assert validate(s, solution).valid
+
+
+def test_capped_leg_searches_retried_give_the_same_plan(monkeypatch: pytest.MonkeyPatch) -> None:
+    # with a tiny first cap every leg search stops and is retried with 4x the cap: the plan
+    # is the one a single uncapped search gives
+    from dtapp import solver
+
+    rng = np.random.default_rng(4)
+    uavs = [
+        b.uav(f"u{k}", hub=(1, 1, 0) if k % 2 else (10, 10, 0),
+              delivery=(int(rng.integers(2, 10)), int(rng.integers(2, 10)),
+                        int(rng.integers(0, 3))),
+              t_init=float(1 + k % 3), speed=float(rng.uniform(1, 2)), radius=0.5, wait=1.0)
+        for k in range(6)
+    ]  # fmt: skip
+    s = parse_scenario(b.scenario(uavs, shape=(12, 12, 3), safety_buffer=0.3))
+    config = PlanConfig(seed=2, max_iterations=3)
+    whole = plan(s, config)
+    monkeypatch.setattr(solver, "FIRST_EXPANSION_CAP", 2)
+    capped = plan(s, config)
+    assert capped.status == whole.status and validate(s, capped).valid == validate(s, whole).valid
+    for p, q in zip(whole.paths, capped.paths, strict=True):
+        assert np.array_equal(p.cells, q.cells) and np.array_equal(p.times, q.times)
+    assert capped.stats["expansions"] > whole.stats["expansions"]  # the retries were made
