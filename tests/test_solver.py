@@ -141,16 +141,21 @@ def test_rejected_repairs_roll_back_and_the_best_plan_is_kept() -> None:
     assert solution.stats["conflicts_history"] == [1, 1, 1, 1]
 
 
-def test_determinism() -> None:
-    rng = np.random.default_rng(3)
+def two_hub_fleet(seed: int, count: int) -> Scenario:
+    """UAVs alternating between two hubs, seeded deliveries and speeds, close start times."""
+    rng = np.random.default_rng(seed)
     uavs = [
         b.uav(f"u{k}", hub=(1, 1, 0) if k % 2 else (10, 10, 0),
               delivery=(int(rng.integers(2, 10)), int(rng.integers(2, 10)),
                         int(rng.integers(0, 3))),
               t_init=float(1 + k % 3), speed=float(rng.uniform(1, 2)), radius=0.5, wait=1.0)
-        for k in range(8)
+        for k in range(count)
     ]  # fmt: skip
-    s = parse_scenario(b.scenario(uavs, shape=(12, 12, 3), safety_buffer=0.3))
+    return parse_scenario(b.scenario(uavs, shape=(12, 12, 3), safety_buffer=0.3))
+
+
+def test_determinism() -> None:
+    s = two_hub_fleet(seed=3, count=8)
     config = dataclasses.replace(REF, seed=5, max_iterations=5)
     one, two = plan(s, config), plan(s, config)
     assert one.status == two.status
@@ -186,15 +191,7 @@ def test_capped_leg_searches_retried_give_the_same_plan(monkeypatch: pytest.Monk
     # is the one a single uncapped search gives
     from dtapp import solver
 
-    rng = np.random.default_rng(4)
-    uavs = [
-        b.uav(f"u{k}", hub=(1, 1, 0) if k % 2 else (10, 10, 0),
-              delivery=(int(rng.integers(2, 10)), int(rng.integers(2, 10)),
-                        int(rng.integers(0, 3))),
-              t_init=float(1 + k % 3), speed=float(rng.uniform(1, 2)), radius=0.5, wait=1.0)
-        for k in range(6)
-    ]  # fmt: skip
-    s = parse_scenario(b.scenario(uavs, shape=(12, 12, 3), safety_buffer=0.3))
+    s = two_hub_fleet(seed=4, count=6)
     config = PlanConfig(seed=2, max_iterations=3)
     whole = plan(s, config)
     monkeypatch.setattr(solver, "FIRST_EXPANSION_CAP", 2)
