@@ -25,6 +25,9 @@ class PlanConfig:
     ``none``)."""
     heuristic: Literal["octile", "euclidean"] = "octile"
     """Leg search heuristic: octile distance (default) or the paper's straight line."""
+    landmarks: Literal["auto", "off"] = "auto"
+    """Hub distance fields as ALT landmarks (:mod:`dtapp.landmarks`): ``auto`` uses them
+    when the scenario has at most 7 distinct hubs (a city's depots), ``off`` never."""
     neighbourhood: str = "collision-graph"
     """LNS neighbourhood heuristic (``collision-graph``, ``random``, ``conflict-site``)."""
     neighbourhood_size: int = 10

@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from dtapp.kernels.sfi import SafeIntervals
 from dtapp.pruning import PruningTable
+
+if TYPE_CHECKING:
+    from dtapp.landmarks import LandmarkTable
 
 Heuristic = Literal["octile", "euclidean"]
 LegStatus = Literal["found", "unreachable", "deadline", "endurance", "budget"]
@@ -79,6 +82,9 @@ class SearchOptions:
     most ``w`` times the optimal remaining flight time later, and far fewer states are
     expanded when traffic forces delays. Deadline and endurance pruning use the plain
     (admissible) ``g + h`` whatever the weight."""
+    landmarks: LandmarkTable | None = None
+    """Distance fields that strengthen the heuristic to ``max(h, landmark bound)``
+    (:mod:`dtapp.landmarks`); ``None``: the plain heuristic (the paper)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,11 +121,13 @@ def heuristic_time(
     kind: Heuristic,
     voxel_size: float,
     speed: float,
+    landmark: float = 0.0,
 ) -> float:
-    """Admissible estimate of the flight time from ``cell`` to ``goal``."""
+    """Admissible estimate of the flight time from ``cell`` to ``goal``; ``landmark`` is a
+    lower bound of the distance in voxel edges (:meth:`dtapp.landmarks.LandmarkTable.bound`)."""
     d = np.sort(np.abs(np.asarray(cell, np.int64) - np.asarray(goal, np.int64)))
     if kind == "octile":
         dist = (math.sqrt(3.0) - math.sqrt(2.0)) * d[0] + (math.sqrt(2.0) - 1.0) * d[1] + d[2]
     else:
         dist = math.sqrt(float(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]))
-    return float(dist) * voxel_size / speed
+    return max(float(dist), landmark) * voxel_size / speed

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TypeAlias
 
 import numpy as np
@@ -84,7 +84,12 @@ def plan_roundtrip(
     deadline = _limit(fleet.deadline[row])
     endurance = _limit(fleet.endurance[row])
     vs = space.voxel_size
-    h_out = heuristic_time(np.array(hub), np.array(delivery), "octile", vs, speed)
+    landmarks = options.landmarks
+    bound = 0.0
+    out_options = options
+    if landmarks is not None:
+        bound = landmarks.bound(delivery, landmarks.goal_distances(delivery, hub))
+    h_out = heuristic_time(np.array(hub), np.array(delivery), "octile", vs, speed, bound)
     h_back = 0.0 if outbound else h_out
     tail = 0.0 if outbound else wait + h_back
     radius = float(fleet.radius[row])
@@ -94,6 +99,8 @@ def plan_roundtrip(
         if t0 + h_out > deadline:
             reason = reason if legs else "no path can meet the deadline"
             break
+        if landmarks is not None and out_options is options:
+            out_options = replace(options, landmarks=landmarks.towards(delivery, hub))
         out = leg_planner(
             space,
             LegRequest(
@@ -108,7 +115,7 @@ def plan_roundtrip(
                 radius=radius,
                 goal_wait=0.0 if outbound else wait,
             ),
-            options,
+            out_options,
             soft,
             row,
         )

@@ -175,6 +175,7 @@ def plan_leg_kernel(
         stamps): one search at a time per index.
     """
     index = traffic_index(soft) if isinstance(soft, SoftObstacles) else soft
+    table = options.landmarks
     outcome = compiled_search(space).plan(
         request.start,
         request.goal,
@@ -196,6 +197,9 @@ def plan_leg_kernel(
         goal_wait=request.goal_wait,
         max_traffic_wait=options.max_traffic_wait,
         heuristic_weight=options.heuristic_weight,
+        landmarks=None if table is None else table.distance,
+        goal_landmarks=None if table is None else table.goal_distances(request.start, request.goal),
+        landmark_margin=0.0 if table is None else table.margin,
     )
     return LegResult(
         outcome.status,

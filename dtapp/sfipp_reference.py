@@ -22,10 +22,16 @@ the law where the paper's pseudo-code is loose:
   outbound leg adds those met during the handover wait. A hover is never split into
   several transitions, so ``c`` does not depend on how waits are written as rows.
 - **Order**: OPEN pops the lowest ``(c, tier, f, -g, seq)`` — fewest conflicts first, as in
-  the paper, then ``tier``, then ``f = g + h``, deeper nodes on ties, then insertion order
-  (deterministic). ``tier`` is 1 for the deferred expansions of the ``defer`` pruning policy
-  (expanded only when no tier-0 node of as few conflicts is left), 0 otherwise: a pruned
-  neighbour that avoids traffic beats a promising one that meets it.
+  the paper, then ``tier``, then ``f = g + h`` rounded down to a multiple of
+  :data:`ORDER_QUANTUM` seconds, deeper nodes on ties, then insertion order (deterministic).
+  The rounding makes estimates that differ only by float noise tie, so that the deepest of
+  them goes first: with an exact heuristic (a landmark at the goal, octile in open air)
+  every voxel of every optimal path has ``f`` within a few ulps of the optimum, and an
+  exact comparison would expand them all before the goal. The first arrival found is at
+  most one quantum later than the earliest. ``tier`` is 1 for the deferred expansions of
+  the ``defer`` pruning policy (expanded only when no tier-0 node of as few conflicts is
+  left), 0 otherwise: a pruned neighbour that avoids traffic beats a promising one that
+  meets it.
 - **Dominance**: an arrival at ``g1`` dominates a later one at ``g2`` at the same (voxel,
   interval) state when it has no more conflicts (by bucket ``min(c, 3)``) and hovering there
   from ``g1`` to ``g2`` meets no soft obstacle: it could wait and do the same. So each node
@@ -65,6 +71,7 @@ from dtapp.kernels.occupancy import (
     hover_entry,
     move_window,
 )
+from dtapp.kernels.sfipp import ORDER_QUANTUM
 from dtapp.kernels.traffic import TrafficIndex
 from dtapp.legs import (
     LegRequest,
@@ -84,6 +91,14 @@ CLOSED_LABELS = 4
 """Expanded arrivals remembered per (state, bucket), round robin."""
 GROUND_CANDIDATES = 8
 """Extra take-off times tried from the ground: the first instants traffic leaves the hub."""
+
+_ORDER_SCALE = 1.0 / ORDER_QUANTUM
+
+
+def order_key(f: float) -> float:
+    """``f`` rounded down to a multiple of ``ORDER_QUANTUM`` (exact: a power of two)."""
+    return math.floor(f * _ORDER_SCALE) / _ORDER_SCALE if math.isfinite(f) else f
+
 
 _EMPTY_CELLS = np.zeros((0, 3), np.int64)
 _EMPTY_TIMES = np.zeros(0, np.float64)
@@ -259,8 +274,14 @@ def plan_leg_reference(
         lo, hi = int(sfi.offsets[f]), int(sfi.offsets[f + 1])
         return list(zip(sfi.starts[lo:hi].tolist(), sfi.ends[lo:hi].tolist(), strict=True))
 
+    landmarks = options.landmarks
+    goal_landmarks = (
+        None if landmarks is None else landmarks.goal_distances(request.start, request.goal)
+    )
+
     def h(c: Cell) -> float:
-        return heuristic_time(np.asarray(c), goal, options.heuristic, vs, speed)
+        bound = 0.0 if goal_landmarks is None else landmarks.bound(c, goal_landmarks)  # type: ignore[union-attr]
+        return heuristic_time(np.asarray(c), goal, options.heuristic, vs, speed, bound)
 
     def passable(c: Cell, j: int) -> bool:
         x, y, z = c
@@ -308,7 +329,7 @@ def plan_leg_reference(
 
     seq = 0
     weight = options.heuristic_weight
-    heap = [(0, 0, request.depart + weight * h(start_cell), -request.depart, seq, 0)]
+    heap = [(0, 0, order_key(request.depart + weight * h(start_cell)), -request.depart, seq, 0)]
     pruned_deadline = pruned_endurance = False
     expanded = 0
 
@@ -344,7 +365,7 @@ def plan_leg_reference(
         parent.append(n)
         interval_end.append(e)
         seq += 1
-        heapq.heappush(heap, (c_new, 0, g2 + weight * h(nxt), -g2, seq, len(cells) - 1))
+        heapq.heappush(heap, (c_new, 0, order_key(g2 + weight * h(nxt)), -g2, seq, len(cells) - 1))
 
     def relax(n: int, js: list[int]) -> None:
         c, g, i_end = cells[n], arrival[n], interval_end[n]
@@ -406,7 +427,8 @@ def plan_leg_reference(
         relax(n, promising)
         if policy == "defer" and len(promising) < len(valid):
             seq += 1
-            heapq.heappush(heap, (c_n, 1, arrival[n] + weight * h(c), -arrival[n], seq, n))
+            key = order_key(arrival[n] + weight * h(c))
+            heapq.heappush(heap, (c_n, 1, key, -arrival[n], seq, n))
     status: LegStatus = (
         "deadline" if pruned_deadline else "endurance" if pruned_endurance else "unreachable"
     )

@@ -31,6 +31,7 @@ import numpy as np
 from dtapp.config import PlanConfig
 from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, Segments, find_conflicts
 from dtapp.kernels.traffic import TrafficIndex
+from dtapp.landmarks import hub_landmarks
 from dtapp.legs import LegRequest, SearchOptions, SearchSpace
 from dtapp.model import Scenario, Solution, Status, UavPath, lower_bound_times
 from dtapp.plugin_manager import Parts, default_parts
@@ -114,11 +115,17 @@ def priority_order(scenario: Scenario, seed: int) -> list[int]:
 
 
 def _start(scenario: Scenario, config: PlanConfig, parts: Parts) -> _Run:
+    started = time.perf_counter()
+    space = search_space(scenario)
+    landmarks = None
+    if config.landmarks == "auto":
+        landmarks = hub_landmarks(space.free, scenario.fleet.hub, space.corner_cutting)
     options = SearchOptions(
         pruning=parts["pruning"].create(config.pruning),
         heuristic=config.heuristic,
         max_traffic_wait=config.max_traffic_wait,
         heuristic_weight=config.heuristic_weight,
+        landmarks=landmarks,
     )
     return _Run(
         scenario=scenario,
@@ -126,9 +133,9 @@ def _start(scenario: Scenario, config: PlanConfig, parts: Parts) -> _Run:
         leg_planner=parts["planner"].create(config.planner),
         options=options,
         rng=np.random.default_rng(config.seed),
-        started=time.perf_counter(),
+        started=started,
         soft=TrafficIndex(scenario.fleet.radius, scenario.safety_buffer),
-        space=search_space(scenario),
+        space=space,
     )
 
 

@@ -112,6 +112,11 @@ _POLICY = {"fallback": 0, "defer": 1}
 _HEURISTIC = {"octile": 0, "euclidean": 1}
 _OCTILE_A = math.sqrt(3.0) - math.sqrt(2.0)
 _OCTILE_B = math.sqrt(2.0) - 1.0
+MAX_LANDMARKS = 8
+"""Landmark distance fields a search can use (see :mod:`dtapp.landmarks`)."""
+ORDER_QUANTUM = 2.0**-24
+"""Seconds to which the search order rounds ``f`` down (see :mod:`dtapp.sfipp_reference`)."""
+_ORDER_SCALE = 1.0 / ORDER_QUANTUM
 
 # The kernel takes two small vectors per call (fewer arguments, less launch overhead):
 # ``ints``: parameters, results (written by the kernel), the pruning table as one 26-bit move
@@ -120,8 +125,8 @@ _OCTILE_B = math.sqrt(2.0) - 1.0
 (
     _I_NX, _I_NY, _I_NZ, _I_NEX, _I_BASE, _I_START, _I_START_STATE, _I_GOAL, _I_POLICY,
     _I_HEUR, _I_GEN, _I_CAP, _I_HCAP, _I_MAXEXP, _I_ON_GROUND, _I_SELF, _I_STAMP, _I_NMARK,
-    _I_SCAP,
-) = range(19)  # fmt: skip
+    _I_SCAP, _I_NLM,
+) = range(20)  # fmt: skip
 _I_OUT = 20  # results: status, expanded, generated, path length, pruned by deadline/endurance,
 # conflicts of the path, last stamp used
 _O_STATUS, _O_EXPANDED, _O_GENERATED, _O_PATHLEN, _O_DEADLINE, _O_ENDURANCE = range(6)
@@ -136,7 +141,9 @@ _I_EXEMPT = _I_NEED + 26  # n_ex voxels
 _F_PR = 12  # traffic grid: cell, bucket, slot mask, reach of the others, safety buffer
 _F_WEIGHT = 17  # heuristic weight of the search order (the limits use the plain heuristic)
 _F_DUR = 24  # 26 move durations
-_F_LEN = _F_DUR + 26
+_F_LM_MARGIN = _F_DUR + 26  # taken off the landmark bound
+_F_LM = _F_LM_MARGIN + 1  # the goal's distance from each landmark (dtapp.landmarks)
+_F_LEN = _F_LM + MAX_LANDMARKS
 
 _EXHAUSTED, _FOUND, _FULL_NODES, _FULL_HEAP, _FULL_SLOTS, _BUDGET = 0, 1, 2, 3, 4, 5
 
@@ -198,8 +205,11 @@ def _kernels() -> _Kernels:
     less_f = compile_kernel(less, "func")
 
     def push(
-        heap_i: I32_2, heap_f: F64_2, size: int, t: int, f: float, g: float, s: int, nd: int
+        heap_i: I32_2, heap_f: F64_2, size: int, t: int, f_exact: float, g: float, s: int, nd: int
     ) -> Any:
+        f = f_exact
+        if ti.abs(f_exact) < ti.math.inf:
+            f = ti.floor(f_exact * _ORDER_SCALE) / _ORDER_SCALE
         i = size
         while i > 0:
             p = (i - 1) // 2
@@ -255,9 +265,9 @@ def _kernels() -> _Kernels:
 
     def heuristic(
         x: int, y: int, z: int, gx: int, gy: int, gz: int, kind: int, ca: float, cb: float,
-        vs: float, speed: float,
+        vs: float, speed: float, lm: F64_2, floats: F64_1, n_lm: int, ny: int, nz: int,
     ) -> Any:  # fmt: skip
-        # dtapp.legs.heuristic_time, same operation order.
+        # dtapp.legs.heuristic_time with dtapp.landmarks.LandmarkTable.bound, same operations.
         a = ti.abs(x - gx)
         b = ti.abs(y - gy)
         c = ti.abs(z - gz)
@@ -269,6 +279,15 @@ def _kernels() -> _Kernels:
             dist = ca * ti.cast(lo, ti.f64) + cb * ti.cast(md, ti.f64) + ti.cast(hi, ti.f64)
         else:
             dist = ti.sqrt(ti.cast(lo * lo + md * md + hi * hi, ti.f64))
+        if n_lm > 0:
+            f = (x * ny + y) * nz + z
+            best = 0.0
+            for li in range(n_lm):
+                a_ = lm[li, f]
+                b_ = floats[_F_LM + li]
+                if a_ >= 0.0 and b_ >= 0.0:
+                    best = ti.max(best, ti.abs(a_ - b_))
+            dist = ti.max(dist, best - floats[_F_LM_MARGIN])
         return dist * vs / speed
 
     def next_up(x: float) -> Any:
@@ -340,6 +359,7 @@ def _kernels() -> _Kernels:
         offsets: I64_1,
         starts: F64_1,
         ends: F64_1,
+        lm: F64_2,
         ints: I64_1,
         floats: F64_1,
         mark: I32_2,
@@ -362,6 +382,7 @@ def _kernels() -> _Kernels:
             goal_f = ti.cast(ints[_I_GOAL], ti.i32)
             policy = ti.cast(ints[_I_POLICY], ti.i32)
             kind = ti.cast(ints[_I_HEUR], ti.i32)
+            n_lm = ti.cast(ints[_I_NLM], ti.i32)
             gen = ti.cast(ints[_I_GEN], ti.i32)
             cap = ti.cast(ints[_I_CAP], ti.i32)
             hcap = ti.cast(ints[_I_HCAP], ti.i32)
@@ -395,7 +416,7 @@ def _kernels() -> _Kernels:
             seq = 0
             h0 = heur_f(
                 start_f // nyz, (start_f // nz) % ny, start_f % nz, gx, gy, gz, kind, ca, cb,
-                vs, speed,
+                vs, speed, lm, floats, n_lm, ny, nz,
             )  # fmt: skip
             size = push_f(heap_i, heap_f, 0, 0, depart + weight * h0, depart, 0, 0)
             expanded = ti.cast(0, ti.i64)
@@ -458,7 +479,9 @@ def _kernels() -> _Kernels:
                     if ex < 0:
                         lo = ti.cast(offsets[tf], ti.i32)
                         hi = ti.cast(offsets[tf + 1], ti.i32)
-                    hn = heur_f(tx, ty, tz, gx, gy, gz, kind, ca, cb, vs, speed)
+                    hn = heur_f(
+                        tx, ty, tz, gx, gy, gz, kind, ca, cb, vs, speed, lm, floats, n_lm, ny, nz
+                    )
                     for k in range(lo, hi):
                         s = 0.0
                         e_end = ti.math.inf
@@ -514,7 +537,10 @@ def _kernels() -> _Kernels:
                         status = _FULL_HEAP
                     elif status == _EXHAUSTED:
                         seq += 1
-                        hc = heur_f(cx, cy, cz, gx, gy, gz, kind, ca, cb, vs, speed)
+                        hc = heur_f(
+                            cx, cy, cz, gx, gy, gz, kind, ca, cb, vs, speed, lm, floats, n_lm, ny,
+                            nz,
+                        )  # fmt: skip
                         size = push_f(heap_i, heap_f, size, 1, g + weight * hc, g, seq, n)
 
             length = 0
@@ -620,6 +646,7 @@ def _kernels() -> _Kernels:
         offsets: I64_1,
         starts: F64_1,
         ends: F64_1,
+        lm: F64_2,
         ints: I64_1,
         floats: F64_1,
         mark: I32_2,
@@ -650,6 +677,7 @@ def _kernels() -> _Kernels:
             goal_f = ti.cast(ints[_I_GOAL], ti.i32)
             policy = ti.cast(ints[_I_POLICY], ti.i32)
             kind = ti.cast(ints[_I_HEUR], ti.i32)
+            n_lm = ti.cast(ints[_I_NLM], ti.i32)
             gen = ti.cast(ints[_I_GEN], ti.i32)
             cap = ti.cast(ints[_I_CAP], ti.i32)
             hcap = ti.cast(ints[_I_HCAP], ti.i32)
@@ -696,7 +724,7 @@ def _kernels() -> _Kernels:
             n_nodes = 1
             n_slots = 0
             seq = 0
-            h0 = heur_f(sx, sy, sz, gx, gy, gz, kind, ca, cb, vs, speed)
+            h0 = heur_f(sx, sy, sz, gx, gy, gz, kind, ca, cb, vs, speed, lm, floats, n_lm, ny, nz)
             size = push_f(heap_i, heap_f, 0, 0, depart + weight * h0, depart, 0, 0)
             expanded = ti.cast(0, ti.i64)
             status = _EXHAUSTED
@@ -799,7 +827,9 @@ def _kernels() -> _Kernels:
                     if ex < 0:
                         lo = ti.cast(offsets[tf], ti.i32)
                         hi = ti.cast(offsets[tf + 1], ti.i32)
-                    hn = heur_f(tx, ty, tz, gx, gy, gz, kind, ca, cb, vs, speed)
+                    hn = heur_f(
+                        tx, ty, tz, gx, gy, gz, kind, ca, cb, vs, speed, lm, floats, n_lm, ny, nz
+                    )
                     for k in range(lo, hi):
                         s = 0.0
                         e_end = ti.math.inf
@@ -905,7 +935,10 @@ def _kernels() -> _Kernels:
                         status = _FULL_HEAP
                     elif status == _EXHAUSTED:
                         seq += 1
-                        hc = heur_f(cx, cy, cz, gx, gy, gz, kind, ca, cb, vs, speed)
+                        hc = heur_f(
+                            cx, cy, cz, gx, gy, gz, kind, ca, cb, vs, speed, lm, floats, n_lm, ny,
+                            nz,
+                        )  # fmt: skip
                         tier1 = cn * 2 + 1
                         size = push_f(heap_i, heap_f, size, tier1, g + weight * hc, g, seq, n)
 
@@ -930,6 +963,8 @@ def _kernels() -> _Kernels:
         search_traffic=compile_kernel(search_traffic, "kernel"),
     )
 
+
+_NO_LANDMARKS = np.zeros((1, 1), np.float64)
 
 _compiled_traffic = False
 _compile_lock = threading.Lock()
@@ -1117,6 +1152,9 @@ class CompiledSearch:
         goal_wait: float = 0.0,
         max_traffic_wait: float = 120.0,
         heuristic_weight: float = 1.0,
+        landmarks: NDArray[np.float64] | None = None,
+        goal_landmarks: NDArray[np.float64] | None = None,
+        landmark_margin: float = 0.0,
     ) -> SearchOutcome:
         """One leg, from ``start`` at ``depart`` to the first arrival at ``goal``.
 
@@ -1138,6 +1176,11 @@ class CompiledSearch:
         :param goal_wait: seconds hovered at ``goal`` after the arrival (the handover);
             the UAVs met meanwhile count as conflicts.
         :param max_traffic_wait: longest wait considered to let traffic pass.
+        :param landmarks: ``(L, nx ny nz)`` landmark distance fields in voxel edges (``-1``:
+            unreachable), ``L <= MAX_LANDMARKS``; the heuristic becomes
+            ``max(heuristic, max_l |D_l(v) - goal_landmarks[l]| - landmark_margin)`` over the
+            ``l`` where both are ``>= 0``.
+        :param goal_landmarks: ``(L,)`` the fields' values at ``goal`` (``-1``: unused).
         """
         start_f, goal_f = self._flat(start), self._flat(goal)
         ex_flat = list(dict.fromkeys(self._flat(c) for c in exempt))
@@ -1166,7 +1209,21 @@ class CompiledSearch:
         floats[_F_BUDGET] = airborne_budget
         floats[_F_CA] = _OCTILE_A
         floats[_F_CB] = _OCTILE_B
-        floats[_F_DUR:] = durations
+        floats[_F_DUR : _F_DUR + 26] = durations
+        lm = _NO_LANDMARKS
+        if landmarks is not None and len(landmarks):
+            lm = np.ascontiguousarray(landmarks, np.float64)
+            goal_d = np.asarray(goal_landmarks, np.float64)
+            n_lm = int(lm.shape[0])
+            if (
+                n_lm > MAX_LANDMARKS
+                or lm.shape[1:] != (self._free.shape[0],)
+                or goal_d.shape != (n_lm,)
+            ):
+                raise ValueError(f"landmarks must be (L <= {MAX_LANDMARKS}, nx ny nz) with (L,)")
+            ints[_I_NLM] = n_lm
+            floats[_F_LM : _F_LM + n_lm] = goal_d
+            floats[_F_LM_MARGIN] = landmark_margin
         busy = traffic is not None and traffic.n_seg > traffic.n_dead
         if busy:
             assert traffic is not None
@@ -1189,14 +1246,14 @@ class CompiledSearch:
                 ints[_I_START_STATE] = k + self._extra - 1
             if busy:
                 assert traffic is not None
-                return self._plan_traffic(ints, floats, traffic, on_ground)
+                return self._plan_traffic(ints, floats, lm, traffic, on_ground)
             search = _kernels().search
             while True:
                 ints[_I_GEN] = self._next_generation()
                 ints[_I_CAP] = self.capacity
                 ints[_I_HCAP] = self.heap_capacity
                 search(
-                    self._free, self._offsets, self._starts, self._ends, ints, floats,
+                    self._free, self._offsets, self._starts, self._ends, lm, ints, floats,
                     self._mark, self._label, self._node_i, self._node_f, self._heap_i,
                     self._heap_f, self._path,
                 )  # fmt: skip
@@ -1212,6 +1269,7 @@ class CompiledSearch:
         self,
         ints: NDArray[np.int64],
         floats: NDArray[np.float64],
+        lm: NDArray[np.float64],
         traffic: TrafficIndex,
         on_ground: bool,
     ) -> SearchOutcome:
@@ -1229,7 +1287,7 @@ class CompiledSearch:
             ints[_I_STAMP] = int(mark.max())
             with _light_optimization():
                 search(
-                    self._free, self._offsets, self._starts, self._ends, ints, floats,
+                    self._free, self._offsets, self._starts, self._ends, lm, ints, floats,
                     self._mark, self._tslot, self._node_i, self._node_f,
                     self._heap_i, self._heap_f, self._path, seg_f, seg_i, ent, head, radius,
                     mark, self._win, self._exits,

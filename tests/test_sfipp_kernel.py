@@ -15,6 +15,7 @@ from dtapp.kernels import sfipp as ksfipp
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import SoftObstacles
 from dtapp.kernels.traffic import TrafficIndex
+from dtapp.landmarks import LandmarkTable, hub_landmarks
 from dtapp.legs import LegRequest, LegResult, SearchOptions, SearchSpace, heuristic_time
 from dtapp.model import Scenario, UavPath
 from dtapp.plugins.pruning import directional, directional_paper, no_pruning
@@ -97,6 +98,9 @@ def random_instance(seed: int) -> tuple[SearchSpace, list[tuple[LegRequest, Sear
             max_expansions=int(rng.integers(1, 40)) if rng.random() < 0.05 else 50_000_000,
             # every third request orders by g + 1.3 h (no draw: the instances stay as they were)
             heuristic_weight=1.3 if len(requests) % 3 == 2 else 1.0,
+            # every other request also uses landmark fields (from its ends: exact bounds,
+            # and from a third voxel), again without a draw
+            landmarks=landmark_table(space, [goal, start, tuple(free_cells[0])], len(requests)),
         )
         request = LegRequest(
             start,
@@ -111,6 +115,17 @@ def random_instance(seed: int) -> tuple[SearchSpace, list[tuple[LegRequest, Sear
         )
         requests.append((request, options))
     return space, requests
+
+
+def landmark_table(space: SearchSpace, cells: list[Any], i: int) -> LandmarkTable | None:
+    """For odd ``i``: landmarks at the first ``1 + i % 4`` of ``cells`` (the request's
+    goal and start, a third voxel), with a goal row towards the goal from the second (when
+    given); else none."""
+    if i % 2 == 0:
+        return None
+    table = hub_landmarks(space.free, np.array(cells[: 1 + i % 4]), space.corner_cutting)
+    assert table is not None
+    return table.towards(cells[0], cells[1]) if len(cells) > 1 else table
 
 
 def assert_same(kernel: LegResult, reference: LegResult, what: str) -> None:
@@ -445,6 +460,7 @@ def test_random_legs_against_traffic_agree() -> None:
                 max_expansions=int(rng.integers(1, 40)) if rng.random() < 0.1 else 50_000_000,
                 max_traffic_wait=float(rng.choice([10.0, 30.0])),
                 heuristic_weight=1.5 if i % 3 == 1 else 1.0,
+                landmarks=landmark_table(space, [goal, tuple(s.fleet.hub[0])], i),
             )
             me = int(rng.integers(-1, len(s.fleet)))
             what = f"seed {seed}, request {i}: {request}, row {me}"

@@ -1,0 +1,241 @@
+"""Landmark (ALT) lower bounds on flight distance: the hubs' fields and a goal row.
+
+An improvement on the paper's Sec. 4.3 heuristic. The octile distance ignores buildings: in
+a city a leg round a block expands every state the octile estimate under-rates (hundreds of
+thousands on a 400 x 400 x 25 map). A *distance field* ``D_L`` (the shortest static flight
+distance from a landmark ``L`` to every voxel, :mod:`dtapp.kernels.distance_field`) gives, by
+the triangle inequality, ``d(v, goal) >= |D_L(v) - D_L(goal)|`` for every voxel ``v``: an
+admissible and consistent bound. The leg search uses ``max(octile, landmark bounds)``.
+
+- **Hub fields**: the landmarks are the scenario's distinct hubs. A return leg's goal is a
+  landmark, so its bound is exact and the search expands little more than its path.
+- **Goal row**: an outbound leg flies *from* a landmark, whose field says nothing about
+  direction. Before it, :meth:`LandmarkTable.towards` runs an A* from the delivery guided by
+  the hub's exact field (a static search, far cheaper per voxel than the leg search) over
+  the voxels within a small detour of the shortest flights between the two, and stores their
+  exact distance to the delivery; every other voxel gets the bound that A* proves. That row
+  then guides the outbound leg as sharply as the hub's field guides the return.
+
+Decisions:
+
+- hub fields only when there are at most ``MAX_LANDMARKS - 1`` distinct hubs
+  (``landmarks="auto"``): a city has a few depots; the MCS instances have a hub per UAV,
+  over open terrain where the octile estimate is already close;
+- fields ignore NFZs and other UAVs (they only lengthen flights), so the hub fields are
+  computed once per scenario and a goal row once per outbound leg planned;
+- every bound is lowered by a constant margin (``2^-40`` of the longest field distance) so
+  that float rounding in the search's summed move durations can never make it exceed the
+  true remaining time; a constant, not a factor, keeps equal estimates equal;
+- a landmark at the search's start is left out of that search
+  (:meth:`LandmarkTable.goal_distances`);
+- voxels that a landmark cannot reach contribute nothing for it (no ``inf``).
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dtapp.kernels.distance_field import MOVE_LENGTHS, UNREACHABLE, FieldBuilder
+from dtapp.kernels.sfipp import MAX_LANDMARKS
+from dtapp.pruning import OFFSETS
+
+MARGIN = 2.0**-40
+"""Relative safety margin of the bounds (see :attr:`LandmarkTable.margin`)."""
+GOAL_SLACK = 1.0
+"""Voxel edges of detour within which a goal row is exact (:meth:`LandmarkTable.towards`).
+Beyond it the row's bound still holds every voxel's ``g + h`` above the optimum plus this
+slack. Measured on city-500 alone-planned roundtrips: 0.5, 1, 2 and 4 voxel edges expand
+the same states; the A* behind the row settles a median 9k, 14k, 32k and 97k voxels."""
+
+
+@dataclass(frozen=True, eq=False)
+class LandmarkTable:
+    """Distance fields of a few landmark voxels over one grid, and one row for a goal.
+
+    Rows ``0 .. L-1`` are the landmarks' exact fields. Row ``L`` holds, after
+    :meth:`towards`, a lower bound of the distance to one goal (exact near the flights
+    between it and a landmark); it serves only searches to that goal.
+    """
+
+    cells: NDArray[np.int64]
+    """``(L, 3)`` the landmark voxels."""
+    distance: NDArray[np.float64]
+    """``(L + 1, nx ny nz)`` distances in voxel edges (``-1``: unreachable), the last row
+    the goal row."""
+    shape: tuple[int, int, int]
+    margin: float
+    """Voxel edges taken off every bound: :data:`MARGIN` of the longest field distance,
+    more than the rounding of any summed flight (a constant, so equal estimates stay equal
+    and the search's tie-break still runs deepest first)."""
+    builder: FieldBuilder
+    goal_slack: float = GOAL_SLACK
+    """:meth:`towards` makes the goal row exact within this many voxel edges of the
+    shortest flights."""
+    _goal: list[tuple[int, int, int] | None] = field(default_factory=lambda: [None])
+
+    def __len__(self) -> int:
+        return int(self.cells.shape[0])
+
+    @property
+    def goal(self) -> tuple[int, int, int] | None:
+        """The goal whose bound row ``L`` holds now (``None``: none yet)."""
+        return self._goal[0]
+
+    def flat(self, cell: Iterable[int]) -> int:
+        x, y, z = (int(c) for c in cell)
+        _, ny, nz = self.shape
+        return (x * ny + y) * nz + z
+
+    def row_of(self, cell: Iterable[int]) -> int:
+        """The landmark row of ``cell``, or ``-1`` when it is no landmark."""
+        hits = np.flatnonzero(np.all(self.cells == np.asarray(tuple(cell), np.int64), axis=1))
+        return int(hits[0]) if len(hits) else -1
+
+    def at(self, cell: Iterable[int]) -> NDArray[np.float64]:
+        """``(L,)`` each landmark's distance to ``cell`` (``-1``: unreachable)."""
+        return np.ascontiguousarray(self.distance[: len(self), self.flat(cell)])
+
+    def towards(self, goal: Iterable[int], start: Iterable[int]) -> LandmarkTable:
+        """Fill the goal row for flights to ``goal`` guided by the landmark at ``start``
+        (nothing happens when ``start`` is no landmark or cannot reach ``goal``); returns
+        ``self``. The previous goal row is overwritten: one goal at a time."""
+        x, y, z = (int(v) for v in goal)
+        target = (x, y, z)
+        row = self.row_of(start)
+        if row < 0 or self.goal == target:
+            return self
+        guide = self.distance[row]
+        if guide[self.flat(target)] < 0:
+            return self
+        self._goal[0] = None
+        self.builder.towards(target, guide, self.goal_slack, out=self.distance[len(self)])
+        self._goal[0] = target
+        return self
+
+    def goal_distances(self, start: Iterable[int], goal: Iterable[int]) -> NDArray[np.float64]:
+        """What a search from ``start`` to ``goal`` hands the heuristic, one value per row:
+        :meth:`at` of the goal, with ``-1`` (unused) for a landmark at ``start``, and ``0``
+        for the goal row when it holds this goal (else ``-1``). A landmark at the start
+        bounds every voxel ``v`` by ``D(goal) - D(v)``, so ``g + h`` is the optimum all
+        over its shadow: no guidance, only ties (the octile estimate steers better)."""
+        start_cell = tuple(int(v) for v in start)
+        goal_cell = tuple(int(v) for v in goal)
+        values = np.append(self.at(goal_cell), 0.0 if self.goal == goal_cell else UNREACHABLE)
+        row = self.row_of(start_cell)
+        if row >= 0:
+            values[row] = UNREACHABLE
+        return values
+
+    def bound(self, cell: Iterable[int], goal_distances: NDArray[np.float64]) -> float:
+        """Lower bound in voxel edges of the flight from ``cell`` to the goal whose
+        :meth:`goal_distances` are given (at most 0 without a usable row)."""
+        here = self.distance[:, self.flat(cell)]
+        best = 0.0
+        for a, b in zip(here.tolist(), goal_distances.tolist(), strict=True):
+            if a >= 0.0 and b >= 0.0:
+                best = max(best, abs(a - b))
+        return best - self.margin
+
+
+def hub_landmarks(
+    free: NDArray[np.bool_],
+    hubs: NDArray[np.int64],
+    corner_cutting: bool,
+    *,
+    limit: int = MAX_LANDMARKS - 1,
+    goal_slack: float = GOAL_SLACK,
+) -> LandmarkTable | None:
+    """The distance fields of the distinct ``hubs`` (``(n, 3)``), or ``None`` when there are
+    more than ``limit`` of them (or none)."""
+    cells = np.unique(np.asarray(hubs, np.int64).reshape(-1, 3), axis=0)
+    if not 0 < len(cells) <= min(limit, MAX_LANDMARKS - 1):
+        return None
+    shape = (int(free.shape[0]), int(free.shape[1]), int(free.shape[2]))
+    builder = FieldBuilder(free, corner_cutting)
+    distance = np.full((len(cells) + 1, free.size), UNREACHABLE)
+    for row, cell in enumerate(cells.tolist()):
+        distance[row] = builder.full(tuple(cell))
+    return LandmarkTable(
+        cells=cells,
+        distance=distance,
+        shape=shape,
+        margin=float(distance.max(initial=0.0)) * MARGIN,
+        builder=builder,
+        goal_slack=goal_slack,
+    )
+
+
+def _astar_reference(
+    free: NDArray[np.bool_],
+    source: tuple[int, int, int],
+    corner_cutting: bool,
+    guide: NDArray[np.float64],
+    bound: float,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], float]:
+    """The kernel's search in Python: (distances, settled, smallest key left open)."""
+    nx, ny, nz = (int(s) for s in free.shape)
+    n = nx * ny * nz
+    dist = np.full(n, np.inf)
+    done = np.zeros(n, np.bool_)
+    corners = [(1, 1, 1)] if corner_cutting else list(itertools.product((0, 1), repeat=3))
+    moves = [
+        (tuple(int(v) for v in o), float(w)) for o, w in zip(OFFSETS, MOVE_LENGTHS, strict=True)
+    ]
+
+    def inside(x: int, y: int, z: int) -> bool:
+        return 0 <= x < nx and 0 <= y < ny and 0 <= z < nz and bool(free[x, y, z])
+
+    def flat(x: int, y: int, z: int) -> int:
+        return (x * ny + y) * nz + z
+
+    s = flat(*source)
+    dist[s] = 0.0
+    heap = [(float(guide[s]), s)]
+    while heap and heap[0][0] <= bound:
+        _, v = heapq.heappop(heap)
+        if done[v]:
+            continue
+        done[v] = True
+        x, y, z = v // (ny * nz), (v // nz) % ny, v % nz
+        for (dx, dy, dz), w in moves:
+            if not all(inside(x + a * dx, y + b * dy, z + c * dz) for a, b, c in corners):
+                continue
+            u = flat(x + dx, y + dy, z + dz)
+            if guide[u] >= 0.0 and not done[u] and dist[v] + w < dist[u]:
+                dist[u] = dist[v] + w
+                heapq.heappush(heap, (dist[u] + float(guide[u]), u))
+    while heap and done[heap[0][1]]:
+        heapq.heappop(heap)
+    return dist, done, heap[0][0] if heap else math.inf
+
+
+def distance_field_reference(
+    free: NDArray[np.bool_], source: tuple[int, int, int], corner_cutting: bool
+) -> NDArray[np.float64]:
+    """Pure-Python specification of :meth:`~dtapp.kernels.distance_field.FieldBuilder.full`
+    (equal to it bit for bit)."""
+    dist, done, _ = _astar_reference(free, source, corner_cutting, np.zeros(free.size), math.inf)
+    return np.where(done, dist, UNREACHABLE)
+
+
+def goal_field_reference(
+    free: NDArray[np.bool_],
+    goal: tuple[int, int, int],
+    corner_cutting: bool,
+    guide: NDArray[np.float64],
+    slack: float,
+) -> NDArray[np.float64]:
+    """Pure-Python specification of :meth:`~dtapp.kernels.distance_field.FieldBuilder.towards`
+    (equal to it bit for bit)."""
+    _, ny, nz = free.shape
+    g = (goal[0] * ny + goal[1]) * nz + goal[2]
+    dist, done, k = _astar_reference(free, goal, corner_cutting, guide, float(guide[g]) + slack)
+    low = np.where((guide >= 0) & (k < math.inf), np.maximum(k - guide, 0.0), UNREACHABLE)
+    return np.where(done, dist, low)
