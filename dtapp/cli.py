@@ -1,4 +1,5 @@
-"""The ``dtapp`` command line: ``validate``, ``generate``, ``plan``, ``bench`` and ``plugins``.
+"""The ``dtapp`` command line: ``validate``, ``generate``, ``plan``, ``bench``, ``show``,
+``import``, ``export`` and ``plugins``.
 
 Bad input gets one line on stderr naming the offending JSON path or flag and exit code 2,
 never a traceback; output files are written atomically. Machine-readable output (``--json``,
@@ -81,6 +82,11 @@ def build_parser() -> argparse.ArgumentParser:
         generator = part.factory()
         g = gens.add_parser(part.name, help=part.description, description=part.description)
         _add_config_flags(g, generator.config_type)
+        if hasattr(generator, "generate_on"):
+            g.add_argument(
+                "--map",
+                help="fill this scenario's map (grid, obstacles, no-fly zones) with the fleet",
+            )
         g.add_argument("-o", "--output", required=True, help="output file ('-' for stdout)")
 
     plan = sub.add_parser("plan", help="plan every UAV's 4D roundtrip")
@@ -98,6 +104,12 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--max-iterations", type=_non_negative_int, default=None, help="LNS cap")
     plan.add_argument(
         "--heuristic", choices=["octile", "euclidean"], default="octile", help="leg heuristic"
+    )
+    plan.add_argument(
+        "--landmarks",
+        choices=["auto", "off"],
+        default=PlanConfig.landmarks,
+        help="hub distance fields as ALT landmarks: auto (when <= 7 distinct hubs) or off",
     )
     plan.add_argument(
         "--heuristic-weight",
@@ -137,8 +149,34 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", required=True, help="output folder")
     bench.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
+    for name, module, text in _DELEGATED:
+        command_module(module).configure(sub.add_parser(name, help=text, description=text))
+
     sub.add_parser("plugins", help="list every registered part by kind")
     return parser
+
+
+_DELEGATED = (
+    ("show", "dtapp.viewer.command", "draw a scenario and its plan: interactive HTML or a PNG"),
+    ("import", "dtapp.imports.command", "turn a real map into a scenario with no UAVs"),
+    ("export", "dtapp.exports.command", "write a plan for UTM services and simulators"),
+)
+
+
+def command_module(name: str) -> Any:
+    """The module behind a delegated command: ``configure(parser)`` and ``run(args) -> int``.
+
+    Each keeps its heavy imports (plotly, pyproj, ...) inside ``run``, so that building the
+    parser stays cheap.
+    """
+    import importlib
+
+    return importlib.import_module(name)
+
+
+def _delegate(args: argparse.Namespace) -> int:
+    module = next(m for n, m, _ in _DELEGATED if n == args.command)
+    return int(command_module(module).run(args))
 
 
 def _int_list(text: str) -> list[int]:
@@ -227,14 +265,17 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 def _cmd_generate(args: argparse.Namespace) -> int:
     from dtapp.atomic import write_text_atomic
-    from dtapp.io import scenario_to_json
+    from dtapp.io import load_scenario, scenario_to_json
     from dtapp.plugin_manager import default_parts
 
     generator = default_parts()["generator"].create(args.generator)
     fields = {f.name: getattr(args, f.name) for f in dataclasses.fields(generator.config_type)}
+    base = load_scenario(args.map) if getattr(args, "map", None) else None
     try:
         config = generator.config_type(**fields)
-        scenario = generator.generate(config)
+        scenario = (
+            generator.generate(config) if base is None else generator.generate_on(config, base)
+        )
     except ValueError as err:
         raise DtappError(str(err)) from None
     text = jsontext.dumps(scenario_to_json(scenario))
@@ -281,6 +322,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             planner=args.planner,
             pruning=args.pruning,
             heuristic=args.heuristic,
+            landmarks=args.landmarks,
             neighbourhood=args.neighbourhood,
             neighbourhood_size=args.neighbourhood_size,
             acceptance=args.acceptance,
@@ -384,6 +426,9 @@ COMMANDS = {
     "generate": _cmd_generate,
     "plan": _cmd_plan,
     "bench": _cmd_bench,
+    "show": _delegate,
+    "import": _delegate,
+    "export": _delegate,
     "plugins": _cmd_plugins,
 }
 

@@ -24,6 +24,14 @@ before take-off) and ``k = deadline_slack >= 1``::
 
 ``T_up(back) = T_up(out)`` (the same path reversed). Taking off at ``t_init + W`` and flying
 the constructive path meets both limits, since no NFZ is active after ``t_init + W``.
+
+On a given map (``dtapp generate ... --map``, :func:`assemble_on_map`) the obstacles need not
+be a height map. Sites are then the free voxels standing on the ground (``z = 0``) or on an
+obstacle, inside the largest connected free region (26-connected with corner cutting,
+6-connected without: a conservative reading of the no-corner-cutting rule), so every hub
+and delivery can reach every other. Where the constructive path above does not exist (an
+obstacle reaches the top layer, or something overhangs an endpoint), no feasible bound is
+known and the UAVs get no deadline and no endurance (both are optional in FORMATS.md).
 """
 
 from __future__ import annotations
@@ -255,12 +263,16 @@ def build_fleet(
     mask: NDArray[np.bool_],
     voxel_size: float,
     zones: tuple[NoFlyZone, ...],
+    limits: bool = True,
 ) -> Fleet:
-    """The fleet with the deadline and endurance of the module docstring."""
+    """The fleet with the deadline and endurance of the module docstring (none without
+    ``limits``)."""
     n = len(t_init)
     if np.any(np.all(hub == delivery, axis=1)):
         raise AssertionError("a UAV's delivery equals its hub")
-    t_up = free_flight_times(mask, hub, delivery, speed, voxel_size)
+    t_up = (
+        free_flight_times(mask, hub, delivery, speed, voxel_size) if limits else np.full(n, np.nan)
+    )
     last_close = max((z.t_end for z in zones), default=-math.inf)
     ground_wait = np.maximum(0.0, last_close - t_init)
     waits = np.full(n, float(wait))
@@ -336,4 +348,103 @@ def assemble(
         obstacles=obstacles,
         no_fly_zones=zones,
         extensions=config_extension(kind, config),
+    )
+
+
+# ----------------------------------------------------------------------------- given maps
+
+
+def free_region(mask: NDArray[np.bool_], corner_cutting: bool) -> NDArray[np.bool_]:
+    """The largest connected region of free voxels (see the module docstring)."""
+    from scipy import ndimage
+
+    connectivity = 3 if corner_cutting else 1
+    structure = ndimage.generate_binary_structure(3, connectivity)
+    labels, count = ndimage.label(~mask, structure)
+    if count == 0:
+        raise ValueError("--map: the map has no free voxel")
+    sizes = np.bincount(labels.ravel())[1:]
+    region: NDArray[np.bool_] = labels == int(np.argmax(sizes)) + 1
+    return region
+
+
+def standing_sites(mask: NDArray[np.bool_], region: NDArray[np.bool_]) -> IntArray:
+    """``(n, 3)`` voxels of ``region`` on the ground or on top of an obstacle, in C order."""
+    support = np.zeros_like(mask)
+    support[:, :, 0] = True
+    support[:, :, 1:] = mask[:, :, :-1]
+    return np.argwhere(region & support).astype(np.int64)
+
+
+def has_constructive_bound(mask: NDArray[np.bool_], cells: IntArray) -> bool:
+    """Whether :func:`free_flight_times` can bound every leg between ``cells``."""
+    tops = column_tops(mask)
+    cruise = int(tops.max()) if tops.size else 0
+    if cruise >= mask.shape[2]:
+        return False
+    return bool(np.all(cells[:, 2] >= tops[cells[:, 0], cells[:, 1]]))
+
+
+def fresh_zone_ids(taken: Sequence[str], count: int) -> list[str]:
+    """``count`` ids ``nfz-k`` (lowest ``k`` first) that are not in ``taken``."""
+    used = set(taken)
+    out: list[str] = []
+    k = 0
+    while len(out) < count:
+        if f"nfz-{k}" not in used:
+            out.append(f"nfz-{k}")
+        k += 1
+    return out
+
+
+def assemble_on_map(
+    kind: str,
+    config: Any,
+    base: Scenario,
+    nfz_boxes: Sequence[Sequence[int]],
+    intervals: FloatArray,
+    *,
+    hub: IntArray,
+    delivery: IntArray,
+    t_init: FloatArray,
+    speed: FloatArray,
+    radius: FloatArray,
+    wait: float,
+    safety_buffer: float,
+) -> Scenario:
+    """The fleet on ``base``'s map: its grid, obstacles, zones and time origin are kept."""
+    mask = base.obstacle_mask
+    ids = fresh_zone_ids([z.id for z in base.no_fly_zones], len(nfz_boxes))
+    added = tuple(
+        NoFlyZone(ids[k], z.region, z.t_start, z.t_end)
+        for k, z in enumerate(no_fly_zones(nfz_boxes, intervals))
+    )
+    zones = (*base.no_fly_zones, *added)
+    endpoints = np.concatenate([hub, delivery])
+    fleet = build_fleet(
+        hub=hub,
+        delivery=delivery,
+        t_init=t_init,
+        speed=speed,
+        radius=radius,
+        wait=wait,
+        outbound=config.mission == "outbound",
+        deadline_slack=float(config.deadline_slack),
+        mask=mask,
+        voxel_size=base.grid.voxel_size,
+        zones=zones,
+        limits=has_constructive_bound(mask, endpoints),
+    )
+    record = config_extension(kind, config)
+    record["x-generator"]["map"] = base.name
+    prefix = f"{base.name}-" if base.name else ""
+    return Scenario(
+        grid=base.grid,
+        fleet=fleet,
+        name=prefix + scenario_name(kind, config),
+        safety_buffer=safety_buffer,
+        obstacles=base.obstacles,
+        no_fly_zones=zones,
+        time_origin=base.time_origin,
+        extensions={**base.extensions, **record},
     )

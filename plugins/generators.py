@@ -46,6 +46,21 @@ the map and the fleet's endpoints and profiles when only ``nfz`` changes (the pa
 Experiment 3 protocol); only the NFZs and the limits change. The scenario name comes from the
 config (``mcs-100-nfz2-seed7``; other non-default options are added before the seed, e.g.
 ``-density0.1-outbound-slack1.5``), and the config itself is kept under ``x-generator``.
+
+On a given map (``generate_on``, the CLI's ``--map SCENARIO``): the map's grid, obstacles,
+no-fly zones and time origin are kept, and only the fleet (and, with ``nfz``, more NFZs)
+is drawn, from the same random streams. Sites are the free voxels standing on the ground
+or on an obstacle in the largest connected free region (see
+:mod:`dtapp.plugins.generator_common`). ``mcs``: each UAV gets its own hub site (until there
+are more UAVs than sites) and a uniform other site; ``density`` is unused. ``city``: the
+three hubs are the sites nearest (horizontally) to three points 120 degrees apart on a
+circle of 0.275-0.375 times the map's smaller side around its centre, among the sites whose
+8 horizontal neighbours are sites too (only ground ones when there are three such), at
+least 3 voxels apart; rooftop deliveries are sites above the ground (ground ones if there
+are none). The NFZ sizes scale with the map: ``mcs`` sides by the smaller side / 100 and
+levels by the height / 10, ``city`` volumes by the voxel count / (400 x 400 x 25) and levels
+by the height / 25 (each box at least one voxel). The new NFZs are numbered ``nfz-k`` past
+the map's own ids; the name is the map's name, a dash, and the generator's name.
 """
 
 import itertools
@@ -111,12 +126,19 @@ MCS_NFZ_Z0 = (4, 6)
 MCS_NFZ_WINDOW = (100.0, 500.0)
 
 
-def _mcs_nfz_box(rng: np.random.Generator) -> list[int]:
-    nx, ny, nz = MCS_SHAPE
-    sx, sy = (int(s) for s in rng.integers(MCS_NFZ_SIDE[0], MCS_NFZ_SIDE[1] + 1, 2))
+def _mcs_nfz_box(rng: np.random.Generator, shape: tuple[int, int, int] = MCS_SHAPE) -> list[int]:
+    """One NFZ box; on another grid than ``MCS_SHAPE`` its sizes scale (module docstring)."""
+    nx, ny, nz = shape
+    side = min(nx, ny) / MCS_SHAPE[0]
+    hi_side = max(1, min(round(MCS_NFZ_SIDE[1] * side), nx, ny))
+    lo_side = max(1, min(round(MCS_NFZ_SIDE[0] * side), hi_side))
+    sx, sy = (int(s) for s in rng.integers(lo_side, hi_side + 1, 2))
     x0, y0 = int(rng.integers(0, nx - sx + 1)), int(rng.integers(0, ny - sy + 1))
-    z0 = int(rng.integers(MCS_NFZ_Z0[0], MCS_NFZ_Z0[1] + 1))
-    z1 = int(rng.integers(z0 + 2, nz + 1))
+    level = nz / MCS_SHAPE[2]
+    hi_z0 = min(round(MCS_NFZ_Z0[1] * level), nz - 1)
+    lo_z0 = min(round(MCS_NFZ_Z0[0] * level), hi_z0)
+    z0 = int(rng.integers(lo_z0, hi_z0 + 1))
+    z1 = int(rng.integers(min(z0 + 2, nz), nz + 1))
     return [x0, y0, z0, x0 + sx, y0 + sy, z1]
 
 
@@ -150,6 +172,47 @@ class McsGenerator:
             intervals,
             hub=hub,
             delivery=delivery,
+            t_init=t_init,
+            speed=speed,
+            radius=radius,
+            wait=WAIT_S,
+            safety_buffer=SAFETY_BUFFER_M,
+        )
+
+    def generate_on(self, config: McsConfig, base: Scenario) -> Scenario:
+        """The fleet (and ``nfz`` more NFZs) on ``base``'s map (see the module docstring)."""
+        if not isinstance(config, McsConfig):
+            raise TypeError(f"mcs needs an McsConfig, got {type(config).__name__}")
+        _, fleet_rng, nfz_rng = np.random.default_rng(config.seed).spawn(3)
+        mask = base.obstacle_mask
+        cells = gc.standing_sites(mask, gc.free_region(mask, base.grid.corner_cutting))
+        n = config.agents
+        sites = np.arange(len(cells), dtype=np.int64)
+        if n and len(sites) < 2:
+            raise ValueError(f"--map: {base.name!r} has {len(sites)} site(s), need two")
+        rounds = max(1, math.ceil(n / max(1, len(sites))))
+        hub_at = np.concatenate([fleet_rng.permutation(sites) for _ in range(rounds)])[:n]
+        delivery_at = gc.other_than(fleet_rng, sites, hub_at)
+        t_init = fleet_rng.uniform(1.0, 1000.0, n)
+        speed = fleet_rng.uniform(1.0, 5.0, n)
+        radius = fleet_rng.uniform(0.5, 2.0, n)
+        hub, delivery = cells[hub_at], cells[delivery_at]
+        intervals = np.sort(nfz_rng.uniform(*MCS_NFZ_WINDOW, (config.nfz, 2)), axis=1)
+        shape = base.grid.shape
+        boxes = gc.place_boxes(
+            nfz_rng,
+            config.nfz,
+            lambda rng: _mcs_nfz_box(rng, shape),
+            np.concatenate([hub, delivery]),
+        )
+        return gc.assemble_on_map(
+            "mcs",
+            config,
+            base,
+            boxes,
+            intervals,
+            hub=hub.reshape(-1, 3),
+            delivery=delivery.reshape(-1, 3),
             t_init=t_init,
             speed=speed,
             radius=radius,
@@ -264,18 +327,29 @@ def city_hubs(rng: np.random.Generator) -> gc.IntArray:
     return out
 
 
-def _city_nfz_box(rng: np.random.Generator) -> list[int]:
-    nx, ny, nz = CITY_SHAPE
-    while True:
-        volume = rng.uniform(*CITY_NFZ_VOLUME)
-        levels = int(rng.integers(CITY_NFZ_LEVELS[0], CITY_NFZ_LEVELS[1] + 1))
+def _city_nfz_box(
+    rng: np.random.Generator, shape: tuple[int, int, int] = CITY_SHAPE, *, tries: int = 100_000
+) -> list[int]:
+    """One NFZ box; on another grid than ``CITY_SHAPE`` its sizes scale (module docstring)."""
+    nx, ny, nz = shape
+    scale = (nx * ny * nz) / (CITY_SHAPE[0] * CITY_SHAPE[1] * CITY_SHAPE[2])
+    lowest = min(round(CITY_NFZ_Z0 * nz / CITY_SHAPE[2]), nz - 1)
+    hi_levels = max(1, min(CITY_NFZ_LEVELS[1], nz - lowest))
+    lo_levels = min(CITY_NFZ_LEVELS[0], hi_levels)
+    lo_volume = max(lo_levels, CITY_NFZ_VOLUME[0] * scale)
+    hi_volume = max(lo_volume, CITY_NFZ_VOLUME[1] * scale)
+    for _ in range(tries):
+        volume = rng.uniform(lo_volume, hi_volume)
+        levels = int(rng.integers(lo_levels, hi_levels + 1))
         aspect = math.exp(rng.uniform(-math.log(2.0), math.log(2.0)))
         sx = max(1, round(math.sqrt(volume / levels * aspect)))
         sy = max(1, round(volume / levels / sx))
-        if CITY_NFZ_VOLUME[0] <= sx * sy * levels <= CITY_NFZ_VOLUME[1] and sx <= nx and sy <= ny:
+        if lo_volume <= sx * sy * levels <= hi_volume and sx <= nx and sy <= ny:
             break
+    else:
+        raise ValueError(f"--nfz: no no-fly zone box fits the grid {list(shape)}")
     x0, y0 = int(rng.integers(0, nx - sx + 1)), int(rng.integers(0, ny - sy + 1))
-    z0 = int(rng.integers(CITY_NFZ_Z0, nz - levels + 1))
+    z0 = int(rng.integers(lowest, nz - levels + 1))
     return [x0, y0, z0, x0 + sx, y0 + sy, z0 + levels]
 
 
@@ -340,6 +414,97 @@ class CityGenerator:
             wait=WAIT_S,
             safety_buffer=SAFETY_BUFFER_M,
         )
+
+    def generate_on(self, config: CityConfig, base: Scenario) -> Scenario:
+        """Three hubs and the fleet (and ``nfz`` more NFZs) on ``base``'s map."""
+        if not isinstance(config, CityConfig):
+            raise TypeError(f"city needs a CityConfig, got {type(config).__name__}")
+        map_rng, fleet_rng, nfz_rng = np.random.default_rng(config.seed).spawn(3)
+        mask = base.obstacle_mask
+        cells = gc.standing_sites(mask, gc.free_region(mask, base.grid.corner_cutting))
+        hubs = _map_hubs(map_rng, cells, base.grid.shape)
+        n = config.agents
+        own = fleet_rng.integers(0, 3, n)
+        draw = fleet_rng.random(n)
+        is_hub = (cells[:, None, :] == hubs[None, :, :]).all(axis=2).any(axis=1)
+        roof_pool = cells[(cells[:, 2] > 0) & ~is_hub]
+        ground_pool = cells[(cells[:, 2] == 0) & ~is_hub]
+        roof_pool = roof_pool if len(roof_pool) else ground_pool
+        ground_pool = ground_pool if len(ground_pool) else roof_pool
+        if n and not len(ground_pool):
+            raise ValueError(f"--map: {base.name!r} has no delivery site besides the hubs")
+        roof = roof_pool[fleet_rng.integers(0, len(roof_pool), n)]
+        street = ground_pool[fleet_rng.integers(0, len(ground_pool), n)]
+        other = (own + fleet_rng.integers(1, 3, n)) % 3
+        next_to = hubs[other] + RING[fleet_rng.integers(0, len(RING), n)]
+        inter = draw < config.inter_hub
+        on_roof = draw < config.inter_hub + (1.0 - config.inter_hub) * CITY_ROOFTOP_SHARE
+        delivery = np.where(inter[:, None], next_to, np.where(on_roof[:, None], roof, street))
+        hub = hubs[own]
+        t_init = CITY_T_MAX - fleet_rng.uniform(0.0, CITY_T_MAX, n)
+        speed = fleet_rng.uniform(1.5, 3.0, n)
+        radius = fleet_rng.uniform(1.0, 2.0, n)
+        intervals = _city_intervals(nfz_rng, config.nfz)
+        shape = base.grid.shape
+        boxes = gc.place_boxes(
+            nfz_rng,
+            config.nfz,
+            lambda rng: _city_nfz_box(rng, shape),
+            np.concatenate([hubs, delivery.reshape(-1, 3)]),
+        )
+        return gc.assemble_on_map(
+            "city",
+            config,
+            base,
+            boxes,
+            intervals,
+            hub=hub.reshape(-1, 3),
+            delivery=delivery.reshape(-1, 3),
+            t_init=t_init,
+            speed=speed,
+            radius=radius,
+            wait=WAIT_S,
+            safety_buffer=SAFETY_BUFFER_M,
+        )
+
+
+HUB_SPACING = 3
+"""Least Chebyshev distance between two hubs on a given map (their rings never touch)."""
+
+
+def _map_hubs(
+    rng: np.random.Generator, cells: gc.IntArray, shape: tuple[int, int, int]
+) -> gc.IntArray:
+    """Three hub sites with a free 3x3 square of sites around each (module docstring)."""
+    nx, ny, _ = shape
+    occupied = np.zeros(shape, dtype=np.bool_)
+    occupied[cells[:, 0], cells[:, 1], cells[:, 2]] = True
+    square = np.ones(len(cells), dtype=np.bool_)
+    for dx, dy, _ in RING.tolist():
+        x, y = cells[:, 0] + dx, cells[:, 1] + dy
+        inside = (x >= 0) & (x < nx) & (y >= 0) & (y < ny)
+        square &= inside
+        square[inside] &= occupied[x[inside], y[inside], cells[inside, 2]]
+    candidates = cells[square]
+    if np.count_nonzero(candidates[:, 2] == 0) >= 3:
+        candidates = candidates[candidates[:, 2] == 0]
+    side = min(nx, ny)
+    radius = rng.uniform(0.275, 0.375) * side
+    angles = rng.uniform(0.0, 2 * math.pi) + np.arange(3) * (2 * math.pi / 3)
+    hubs: list[gc.IntArray] = []
+    for angle in angles:
+        target = np.array([nx / 2 + radius * math.cos(angle), ny / 2 + radius * math.sin(angle)])
+        free = candidates
+        for hub in hubs:
+            free = free[np.abs(free - hub).max(axis=1) >= HUB_SPACING]
+        if not len(free):
+            raise ValueError(
+                "--map: fewer than three hub sites with a free 3x3 square around them, "
+                f"{HUB_SPACING} voxels apart"
+            )
+        d = np.hypot(free[:, 0] - target[0], free[:, 1] - target[1])
+        hubs.append(free[int(np.lexsort((free[:, 2], d))[0])])
+    return np.stack(hubs).astype(np.int64)
 
 
 # ----------------------------------------------------------------------------- registration

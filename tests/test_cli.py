@@ -217,3 +217,14 @@ def test_help_does_not_start_taichi() -> None:
     r = dtapp("--help")
     assert r.returncode == 0 and "validate" in r.stdout
     assert "Taichi" not in r.stdout + r.stderr
+
+
+def test_written_files_get_the_usual_mode(tmp_path: Path) -> None:
+    from dtapp.atomic import write_text_atomic
+
+    target = tmp_path / "out.json"
+    write_text_atomic(target, "{}")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert target.read_text() == "{}"
+    assert target.stat().st_mode & 0o777 == 0o666 & ~mask  # not the temp file's 0o600

@@ -1,0 +1,1 @@
+"""Real maps turned into ``dtapp-scenario/1`` scenarios (``dtapp import``)."""
