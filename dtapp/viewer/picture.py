@@ -13,15 +13,13 @@ temp file with the ``.png`` suffix in the target's folder, then renamed onto the
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from dtapp.atomic import atomic_path
 from dtapp.viewer.scene import Scene
 
 DPI = 100
@@ -34,17 +32,8 @@ ZONE_COLOUR = "#e53e3e"
 def write_png(scene: Scene, path: str | os.PathLike[str]) -> None:
     """Draw ``scene`` and write it as a PNG to ``path`` atomically."""
     figure = draw(scene)
-    target = Path(path)
-    parent = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".png", dir=parent)
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix=".png") as tmp:
         figure.savefig(tmp, format="png", dpi=DPI)
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 def draw(scene: Scene) -> Any:
