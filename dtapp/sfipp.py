@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from dtapp.goal_windows import blocked_arrivals
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import SoftObstacles
 from dtapp.kernels.sfipp import CompiledSearch
@@ -160,6 +161,24 @@ def _grouped(store: _Store) -> list[NDArray[Any]]:
     return [uav, *columns]
 
 
+def goal_blocks(
+    index: TrafficIndex, space: SearchSpace, request: LegRequest, self_row: int
+) -> NDArray[np.float64]:
+    """:func:`dtapp.goal_windows.blocked_arrivals` at the request's goal, from the rows of
+    ``index`` whose paths come near it."""
+    point = np.asarray(request.goal, np.float64) * space.voxel_size
+    reach = request.radius + index.max_radius + index.safety_buffer + 1.0
+    return blocked_arrivals(
+        index.segments(near=point, reach=reach),
+        index.radius,
+        index.safety_buffer,
+        request.radius,
+        self_row,
+        point,
+        request.goal_wait,
+    )
+
+
 def plan_leg_kernel(
     space: SearchSpace,
     request: LegRequest,
@@ -176,6 +195,9 @@ def plan_leg_kernel(
     """
     index = traffic_index(soft) if isinstance(soft, SoftObstacles) else soft
     table = options.landmarks
+    blocks = None
+    if index is not None and index.n_seg > index.n_dead:
+        blocks = goal_blocks(index, space, request, self_row)
     outcome = compiled_search(space).plan(
         request.start,
         request.goal,
@@ -200,6 +222,7 @@ def plan_leg_kernel(
         landmarks=None if table is None else table.distance,
         goal_landmarks=None if table is None else table.goal_distances(request.start, request.goal),
         landmark_margin=0.0 if table is None else table.margin,
+        goal_blocks=blocks,
     )
     return LegResult(
         outcome.status,

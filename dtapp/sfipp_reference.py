@@ -61,7 +61,10 @@ import itertools
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 
+from dtapp.goal_windows import blocked_arrivals, first_clear
+from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import (
     PLAN_MARGIN,
     SoftObstacles,
@@ -236,6 +239,23 @@ class _Traffic:
                 out.add(t)
         return sorted(out)
 
+    def goal_blocks(self, goal: Cell, wait: float) -> NDArray[np.float64]:
+        """Arrival times at ``goal`` from which no conflict-free hover of ``wait`` seconds
+        is possible (:func:`dtapp.goal_windows.blocked_arrivals`)."""
+        if self.soft is None:
+            return np.zeros((0, 2), np.float64)
+        s = self.soft
+        segments = Segments(s.uav, s.t0, s.t1, s.p0, s.p1)
+        return blocked_arrivals(
+            segments,
+            s.radius,
+            s.safety_buffer,
+            self.radius,
+            self.self_row,
+            np.asarray(self._point(goal), np.float64),
+            wait,
+        )
+
     def goal_wait(self, goal: Cell, t: float, wait: float) -> set[int]:
         """UAVs met while hovering at ``goal`` on ``[t, t + wait]``."""
         if self.soft is None or wait <= 0.0:
@@ -266,6 +286,7 @@ def plan_leg_reference(
     sfi = space.intervals
     keep, policy = options.pruning.keep, options.pruning.policy
     traffic = _Traffic(soft, self_row, request.radius, vs)
+    blocks = traffic.goal_blocks(request.goal, request.goal_wait)
 
     def intervals(c: Cell) -> list[tuple[float, float]]:
         if c in exempt:
@@ -329,7 +350,15 @@ def plan_leg_reference(
 
     seq = 0
     weight = options.heuristic_weight
-    heap = [(0, 0, order_key(request.depart + weight * h(start_cell)), -request.depart, seq, 0)]
+
+    def key(c: int, g: float, hv: float) -> float:
+        """The order's ``f`` (see the module notes and :mod:`dtapp.goal_windows`)."""
+        f = g + weight * hv
+        if c == 0 and len(blocks):
+            f = max(f, first_clear(blocks, g + hv))
+        return order_key(f)
+
+    heap = [(0, 0, key(0, request.depart, h(start_cell)), -request.depart, seq, 0)]
     pruned_deadline = pruned_endurance = False
     expanded = 0
 
@@ -365,7 +394,7 @@ def plan_leg_reference(
         parent.append(n)
         interval_end.append(e)
         seq += 1
-        heapq.heappush(heap, (c_new, 0, order_key(g2 + weight * h(nxt)), -g2, seq, len(cells) - 1))
+        heapq.heappush(heap, (c_new, 0, key(c_new, g2, h(nxt)), -g2, seq, len(cells) - 1))
 
     def relax(n: int, js: list[int]) -> None:
         c, g, i_end = cells[n], arrival[n], interval_end[n]
@@ -427,8 +456,8 @@ def plan_leg_reference(
         relax(n, promising)
         if policy == "defer" and len(promising) < len(valid):
             seq += 1
-            key = order_key(arrival[n] + weight * h(c))
-            heapq.heappush(heap, (c_n, 1, key, -arrival[n], seq, n))
+            k1 = key(c_n, arrival[n], h(c))
+            heapq.heappush(heap, (c_n, 1, k1, -arrival[n], seq, n))
     status: LegStatus = (
         "deadline" if pruned_deadline else "endurance" if pruned_endurance else "unreachable"
     )

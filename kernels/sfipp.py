@@ -125,9 +125,9 @@ _ORDER_SCALE = 1.0 / ORDER_QUANTUM
 (
     _I_NX, _I_NY, _I_NZ, _I_NEX, _I_BASE, _I_START, _I_START_STATE, _I_GOAL, _I_POLICY,
     _I_HEUR, _I_GEN, _I_CAP, _I_HCAP, _I_MAXEXP, _I_ON_GROUND, _I_SELF, _I_STAMP, _I_NMARK,
-    _I_SCAP, _I_NLM,
-) = range(20)  # fmt: skip
-_I_OUT = 20  # results: status, expanded, generated, path length, pruned by deadline/endurance,
+    _I_SCAP, _I_NLM, _I_NBLK,
+) = range(21)  # fmt: skip
+_I_OUT = 21  # results: status, expanded, generated, path length, pruned by deadline/endurance,
 # conflicts of the path, last stamp used
 _O_STATUS, _O_EXPANDED, _O_GENERATED, _O_PATHLEN, _O_DEADLINE, _O_ENDURANCE = range(6)
 _O_CONFLICTS, _O_STAMP = 6, 7
@@ -637,6 +637,33 @@ def _kernels() -> _Kernels:
                 tslot[row, _S_COUNT] = 0.0
         return (-1 - mark[st, 1]) * BUCKETS
 
+    def first_clear(blocks: F64_2, n_blk: int, t: float) -> Any:
+        # dtapp.goal_windows.first_clear: the first instant >= t in no blocked interval.
+        lo = 0
+        hi = n_blk
+        while lo < hi:  # first i with blocks[i, 1] > t
+            mid = (lo + hi) // 2
+            if blocks[mid, 1] > t:
+                hi = mid
+            else:
+                lo = mid + 1
+        r = t
+        if lo < n_blk and blocks[lo, 0] < t:
+            r = blocks[lo, 1]
+        return r
+
+    first_clear_f = compile_kernel(first_clear, "func")
+
+    def order_f(c: int, g: float, h: float, weight: float, blocks: F64_2, n_blk: int) -> Any:
+        # the search order's f: g + w h, and for conflict-free states no earlier than the
+        # first instant a conflict-free arrival is possible (dtapp.goal_windows)
+        f = g + weight * h
+        if c == 0 and n_blk > 0:
+            f = ti.max(f, first_clear_f(blocks, n_blk, g + h))
+        return f
+
+    key_f = compile_kernel(order_f, "func")
+
     stamp_f = compile_kernel(next_stamp, "func")
     dominated_f = compile_kernel(dominated, "func")
     slot_row_f = compile_kernel(slot_row, "func")
@@ -662,6 +689,7 @@ def _kernels() -> _Kernels:
         head: I32_1,
         radius: F64_1,
         tmark: I32_1,
+        blocks: F64_2,
         win: F64_2,
         exo: F64_1,
     ) -> None:
@@ -678,6 +706,7 @@ def _kernels() -> _Kernels:
             policy = ti.cast(ints[_I_POLICY], ti.i32)
             kind = ti.cast(ints[_I_HEUR], ti.i32)
             n_lm = ti.cast(ints[_I_NLM], ti.i32)
+            n_blk = ti.cast(ints[_I_NBLK], ti.i32)
             gen = ti.cast(ints[_I_GEN], ti.i32)
             cap = ti.cast(ints[_I_CAP], ti.i32)
             hcap = ti.cast(ints[_I_HCAP], ti.i32)
@@ -725,7 +754,8 @@ def _kernels() -> _Kernels:
             n_slots = 0
             seq = 0
             h0 = heur_f(sx, sy, sz, gx, gy, gz, kind, ca, cb, vs, speed, lm, floats, n_lm, ny, nz)
-            size = push_f(heap_i, heap_f, 0, 0, depart + weight * h0, depart, 0, 0)
+            size = push_f(heap_i, heap_f, 0, 0, key_f(0, depart, h0, weight, blocks, n_blk),
+                          depart, 0, 0)  # fmt: skip
             expanded = ti.cast(0, ti.i64)
             status = _EXHAUSTED
             goal_node = -1
@@ -927,8 +957,8 @@ def _kernels() -> _Kernels:
                                 node_f[n_nodes, 2] = e_end
                                 node_f[n_nodes, 3] = t0
                                 seq += 1
-                                size = push_f(heap_i, heap_f, size, c_new * 2, g2 + weight * hn, g2,
-                                              seq, n_nodes)  # fmt: skip
+                                fo = key_f(c_new, g2, hn, weight, blocks, n_blk)
+                                size = push_f(heap_i, heap_f, size, c_new * 2, fo, g2, seq, n_nodes)
                                 n_nodes += 1
                 if tier == 0 and policy == 1 and mv[2] != mv[1]:
                     if size >= hcap:
@@ -940,7 +970,8 @@ def _kernels() -> _Kernels:
                             nz,
                         )  # fmt: skip
                         tier1 = cn * 2 + 1
-                        size = push_f(heap_i, heap_f, size, tier1, g + weight * hc, g, seq, n)
+                        f1 = key_f(cn, g, hc, weight, blocks, n_blk)
+                        size = push_f(heap_i, heap_f, size, tier1, f1, g, seq, n)
 
             length = 0
             if status == _FOUND:
@@ -965,6 +996,7 @@ def _kernels() -> _Kernels:
 
 
 _NO_LANDMARKS = np.zeros((1, 1), np.float64)
+_NO_BLOCKS = np.zeros((1, 2), np.float64)
 
 _compiled_traffic = False
 _compile_lock = threading.Lock()
@@ -1155,6 +1187,7 @@ class CompiledSearch:
         landmarks: NDArray[np.float64] | None = None,
         goal_landmarks: NDArray[np.float64] | None = None,
         landmark_margin: float = 0.0,
+        goal_blocks: NDArray[np.float64] | None = None,
     ) -> SearchOutcome:
         """One leg, from ``start`` at ``depart`` to the first arrival at ``goal``.
 
@@ -1181,6 +1214,9 @@ class CompiledSearch:
             ``max(heuristic, max_l |D_l(v) - goal_landmarks[l]| - landmark_margin)`` over the
             ``l`` where both are ``>= 0``.
         :param goal_landmarks: ``(L,)`` the fields' values at ``goal`` (``-1``: unused).
+        :param goal_blocks: ``(m, 2)`` sorted disjoint open intervals of arrival times at
+            which no conflict-free arrival is possible (:mod:`dtapp.goal_windows`); states
+            without conflicts are ordered no earlier than the first instant outside them.
         """
         start_f, goal_f = self._flat(start), self._flat(goal)
         ex_flat = list(dict.fromkeys(self._flat(c) for c in exempt))
@@ -1246,7 +1282,11 @@ class CompiledSearch:
                 ints[_I_START_STATE] = k + self._extra - 1
             if busy:
                 assert traffic is not None
-                return self._plan_traffic(ints, floats, lm, traffic, on_ground)
+                blocks = _NO_BLOCKS
+                if goal_blocks is not None and len(goal_blocks):
+                    blocks = np.ascontiguousarray(goal_blocks, np.float64).reshape(-1, 2)
+                    ints[_I_NBLK] = len(blocks)
+                return self._plan_traffic(ints, floats, lm, blocks, traffic, on_ground)
             search = _kernels().search
             while True:
                 ints[_I_GEN] = self._next_generation()
@@ -1270,6 +1310,7 @@ class CompiledSearch:
         ints: NDArray[np.int64],
         floats: NDArray[np.float64],
         lm: NDArray[np.float64],
+        blocks: NDArray[np.float64],
         traffic: TrafficIndex,
         on_ground: bool,
     ) -> SearchOutcome:
@@ -1290,7 +1331,7 @@ class CompiledSearch:
                     self._free, self._offsets, self._starts, self._ends, lm, ints, floats,
                     self._mark, self._tslot, self._node_i, self._node_f,
                     self._heap_i, self._heap_f, self._path, seg_f, seg_i, ent, head, radius,
-                    mark, self._win, self._exits,
+                    mark, blocks, self._win, self._exits,
                 )  # fmt: skip
             status = int(ints[_I_OUT + _O_STATUS])
             if status == _FULL_NODES:

@@ -88,6 +88,8 @@ class TrafficIndex:
         self._rows: dict[int, tuple[int, int]] = {}
         self._paths: dict[int, Segments] = {}
         """Each row's segments as inserted (compaction re-inserts them bit for bit)."""
+        self._boxes: dict[int, NDArray[np.float64]] = {}
+        """Each row's bounding box of positions, ``(2, 3)``: lowest, highest."""
 
     @property
     def max_radius(self) -> float:
@@ -118,6 +120,12 @@ class TrafficIndex:
         self.n_seg += n
         self._rows[row] = (start, n)
         self._paths[row] = segments
+        self._boxes[row] = np.stack(
+            [
+                np.minimum(segments.p0.min(axis=0), segments.p1.min(axis=0)),
+                np.maximum(segments.p0.max(axis=0), segments.p1.max(axis=0)),
+            ]
+        )
         self.n_ent = int(
             _kernels().link(lo32, hi32, self.ent, self.head, start, n, self.n_ent, self.grid.mask)
         )
@@ -128,6 +136,7 @@ class TrafficIndex:
         if span is None:
             return
         del self._paths[row]
+        del self._boxes[row]
         start, n = span
         self.seg_i[start : start + n, 1] = 0
         self.n_dead += n
@@ -176,9 +185,18 @@ class TrafficIndex:
     def _segments_of(self, row: int) -> Segments:
         return self._paths[row]
 
-    def segments(self) -> Segments:
-        """Every living segment, rows ascending, each row's as inserted."""
+    def segments(self, near: NDArray[np.float64] | None = None, reach: float = 0.0) -> Segments:
+        """Every living segment, rows ascending, each row's as inserted; with ``near`` (a
+        point), only the rows whose path's bounding box comes within ``reach`` of it."""
         rows = sorted(self._paths)
+        if near is not None:
+            point = np.asarray(near, np.float64)
+            rows = [
+                r
+                for r in rows
+                if np.all(self._boxes[r][0] - reach <= point)
+                and np.all(point <= self._boxes[r][1] + reach)
+            ]
         parts = [self._paths[r] for r in rows]
         if not parts:
             empty = np.zeros(0)

@@ -1,0 +1,96 @@
+"""When a conflict-free arrival at a leg's goal is possible at all: the goal's blocked times.
+
+An improvement on the paper's Sec. 4.2 order (fewest conflicts, then earliest arrival). A
+UAV whose delivery is next to a busy hub must find 10 s of handover with nobody near; until
+such a window, every conflict-free state of the search is expanded, however far off the
+window is (hundreds of thousands of states on city-500). The other UAVs' segments tell in
+advance when a conflict-free arrival is impossible: at time ``t`` the UAV is at the goal and
+then hovers there for ``wait`` seconds, so ``t`` must avoid ``(lo_k - wait, hi_k)`` for every
+other UAV's segment ``k`` that is inside the open ball of radius ``rho_k`` (the search's
+conflict distance) round the goal on ``(lo_k, hi_k)``.
+
+For a state with no conflicts so far, ``W(g + h)`` (the first unblocked instant at or after
+its earliest possible arrival) is a lower bound of every conflict-free completion, so the
+search orders those states by ``max(g + w h, W(g + h))``: states that could only arrive in a
+blocked period wait behind the ones that can arrive when the goal is clear. States that
+already met someone keep the plain order (their completions may meet more). Nothing is
+pruned: the bound only orders, so the search stays complete.
+
+Each blocked interval is narrowed by :data:`EDGE` seconds at both ends, so that float rounding
+against the search's own conflict test can only make the bound lower.
+"""
+
+from __future__ import annotations
+
+import bisect
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dtapp.kernels.conflicts import Segments
+from dtapp.kernels.occupancy import PLAN_MARGIN
+
+EDGE = 1e-9
+"""Seconds taken off each end of a blocked interval."""
+
+
+def blocked_arrivals(
+    segments: Segments,
+    radius: NDArray[np.float64],
+    safety_buffer: float,
+    my_radius: float,
+    self_row: int,
+    point: NDArray[np.float64],
+    wait: float,
+) -> NDArray[np.float64]:
+    """``(m, 2)`` sorted, disjoint open intervals of arrival times at ``point`` (metres) from
+    which a hover of ``wait`` seconds would meet one of ``segments`` (``self_row``'s own
+    excluded). Any segments may be given: those that never come near add nothing."""
+    keep = segments.uav != self_row
+    t0, t1 = segments.t0[keep], segments.t1[keep]
+    p0, p1 = segments.p0[keep], segments.p1[keep]
+    rho = my_radius + radius[segments.uav[keep]] + safety_buffer + PLAN_MARGIN
+    span = t1 - t0
+    u = (p1 - p0) / span[:, None]
+    d0 = p0 - np.asarray(point, np.float64)
+    qa = np.einsum("ij,ij->i", u, u)
+    qb = 2.0 * np.einsum("ij,ij->i", d0, u)
+    qc = np.einsum("ij,ij->i", d0, d0) - rho * rho
+    lo = np.full(len(t0), np.inf)
+    hi = np.full(len(t0), -np.inf)
+    still = qa == 0.0
+    inside = still & (qc < 0.0)
+    lo[inside], hi[inside] = t0[inside], t1[inside]
+    disc = qb * qb - 4.0 * qa * qc
+    moving = ~still & (disc > 0.0)
+    root = np.sqrt(disc[moving])
+    a = qa[moving]
+    lo[moving] = np.maximum(t0[moving] + (-qb[moving] - root) / (2.0 * a), t0[moving])
+    hi[moving] = np.minimum(t0[moving] + (-qb[moving] + root) / (2.0 * a), t1[moving])
+    lo, hi = lo - max(wait, 0.0) + EDGE, hi - EDGE
+    real = hi > lo
+    return merge_open(lo[real], hi[real])
+
+
+def merge_open(lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The union of open intervals ``(lo, hi)`` as sorted disjoint ones (touching ends stay
+    apart: the shared instant is in neither)."""
+    if len(lo) == 0:
+        return np.zeros((0, 2), np.float64)
+    order = np.lexsort((hi, lo))
+    lo, hi = lo[order], hi[order]
+    reach = np.maximum.accumulate(hi)
+    starts = np.ones(len(lo), np.bool_)
+    starts[1:] = lo[1:] >= reach[:-1]
+    out = np.empty((int(np.count_nonzero(starts)), 2), np.float64)
+    out[:, 0] = lo[starts]
+    out[:, 1] = np.maximum.reduceat(hi, np.flatnonzero(starts))
+    return out
+
+
+def first_clear(blocks: NDArray[np.float64], t: float) -> float:
+    """The first instant ``>= t`` in none of ``blocks`` (:func:`blocked_arrivals`)."""
+    i = bisect.bisect_right(blocks[:, 1].tolist(), t)
+    if i < len(blocks) and blocks[i, 0] < t:
+        return float(blocks[i, 1])
+    return t

@@ -1,0 +1,89 @@
+"""The goal's blocked arrival times: exact against sampled distances, merged, and used."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dtapp.goal_windows import blocked_arrivals, first_clear, merge_open
+from dtapp.kernels.conflicts import Segments
+from dtapp.kernels.occupancy import PLAN_MARGIN
+
+
+def segments_of(rows: list[tuple[int, float, float, list[float], list[float]]]) -> Segments:
+    return Segments(
+        uav=np.array([r[0] for r in rows], np.int32),
+        t0=np.array([r[1] for r in rows]),
+        t1=np.array([r[2] for r in rows]),
+        p0=np.array([r[3] for r in rows], np.float64),
+        p1=np.array([r[4] for r in rows], np.float64),
+    )
+
+
+def test_a_hover_and_a_fly_by_block_what_they_should() -> None:
+    radius = np.array([0.5, 1.0, 1.0])
+    point = np.array([10.0, 10.0, 2.0])
+    segments = segments_of(
+        [
+            (1, 5.0, 9.0, [10.0, 10.0, 2.0], [10.0, 10.0, 2.0]),  # hovers on the goal
+            (2, 20.0, 30.0, [0.0, 10.0, 2.0], [20.0, 10.0, 2.0]),  # flies through at 2 m/s
+            (0, 0.0, 100.0, [10.0, 10.0, 2.0], [10.0, 10.0, 2.0]),  # the UAV itself
+            (1, 40.0, 50.0, [0.0, 0.0, 2.0], [0.0, 1.0, 2.0]),  # far away
+        ]
+    )
+    blocks = blocked_arrivals(segments, radius, 0.5, 0.5, 0, point, wait=3.0)
+    rho = 0.5 + 1.0 + 0.5 + PLAN_MARGIN
+    # the hover blocks (5 - 3, 9); the fly-by is within rho on (25 - rho / 2, 25 + rho / 2)
+    np.testing.assert_allclose(blocks[0], [2.0, 9.0], atol=1e-8)
+    np.testing.assert_allclose(blocks[1], [25 - rho / 2 - 3.0, 25 + rho / 2], atol=1e-8)
+    assert len(blocks) == 2
+    assert first_clear(blocks, 1.0) == 1.0
+    assert first_clear(blocks, 4.0) == blocks[0, 1]
+    assert first_clear(blocks, 9.5) == 9.5
+    assert first_clear(blocks, 25.0) == blocks[1, 1]
+    # no hover: only the instants inside the balls
+    bare = blocked_arrivals(segments, radius, 0.5, 0.5, 0, point, wait=0.0)
+    np.testing.assert_allclose(bare[:, 0], [5.0, 25 - rho / 2], atol=1e-8)
+
+
+def test_blocked_times_match_sampled_distances() -> None:
+    rng = np.random.default_rng(4)
+    radius = rng.uniform(0.3, 1.5, 8)
+    rows = []
+    for k in range(60):
+        t0 = float(rng.uniform(0, 50))
+        p0 = rng.uniform(0, 12, 3)
+        p1 = p0 + rng.uniform(-4, 4, 3) * (k % 4 != 0)  # every fourth one hovers
+        rows.append((int(rng.integers(1, 8)), t0, t0 + float(rng.uniform(0.5, 6)), p0, p1))
+    segments = segments_of(rows)  # type: ignore[arg-type]
+    point, mine, buffer, wait = np.array([6.0, 6.0, 6.0]), 0.7, 0.5, 2.0
+    blocks = blocked_arrivals(segments, radius, buffer, mine, 0, point, wait)
+    assert len(blocks) > 0
+
+    def meets(t: float) -> bool:
+        hover = np.linspace(t, t + wait, 201)
+        for uav, a, b, p0, p1 in rows:
+            inside = hover[(hover > a) & (hover < b)]
+            at = p0 + (p1 - p0) * ((inside - a) / (b - a))[:, None]
+            rho = mine + radius[uav] + buffer + PLAN_MARGIN
+            if np.any(np.linalg.norm(at - point, axis=1) < rho - 1e-6):
+                return True
+        return False
+
+    clear_seen = blocked_seen = 0
+    for t in np.linspace(-5, 60, 1500):
+        blocked = bool(np.any((blocks[:, 0] < t) & (t < blocks[:, 1])))
+        if not blocked:
+            assert not meets(float(t)), t  # never blocks less than the truth
+            clear_seen += 1
+        elif meets(float(t)):
+            blocked_seen += 1
+    assert clear_seen > 50 and blocked_seen > 50
+
+
+def test_merge_keeps_touching_intervals_apart() -> None:
+    merged = merge_open(np.array([3.0, 1.0, 2.0, 5.0]), np.array([4.0, 2.0, 3.5, 6.0]))
+    np.testing.assert_array_equal(merged, [[1.0, 2.0], [2.0, 4.0], [5.0, 6.0]])
+    assert merge_open(np.zeros(0), np.zeros(0)).shape == (0, 2)
+    # the shared end instant 2.0 is free
+    assert first_clear(merged, 2.0) == 2.0
+    assert first_clear(merged, 1.5) == 2.0
