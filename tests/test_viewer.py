@@ -14,10 +14,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from dtapp.boxes import mask_to_boxes as merge_boxes
 from dtapp.cli import main
 from dtapp.io import parse_scenario, parse_solution
 from dtapp.viewer import html as viewer_html
-from dtapp.viewer.scene import build_scene, merge_boxes, simplify_path
+from dtapp.viewer.scene import build_scene, simplify_path
 from tests import builders as b
 from tests.browser import distinct_colours, open_browser, open_page, screenshot
 

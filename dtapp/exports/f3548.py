@@ -32,10 +32,10 @@ with the safety buffer of :func:`deconflicting_buffer` (and exporting against th
 own buffer) therefore gives pairwise disjoint operational intents, except where one UAV takes
 off within ``2 * pad`` of another's landing at the same place.
 
-No-fly zones become constraints (``type`` ``"no-fly-zone"``): one volume per box and per
-single voxel, the voxels' faces as a rectangle and their floor and ceiling as altitudes,
-active ``[t_start, t_end]``. F3548 cannot say that a zone exempts a UAV's own hub and
-delivery; that exemption of FORMATS.md is lost.
+No-fly zones become constraints (``type`` ``"no-fly-zone"``): one volume per merged box of
+the zone's voxels (:func:`dtapp.boxes.region_boxes`), the box's faces as a rectangle and its
+floor and ceiling as altitudes, active ``[t_start, t_end]``. F3548 cannot say that a zone
+exempts a UAV's own hub and delivery; that exemption of FORMATS.md is lost.
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from dtapp.boxes import region_boxes
 from dtapp.exports.sampling import centres
 from dtapp.geodesy import LocalFrame, parse_time_origin
 from dtapp.model import NoFlyZone, Scenario, UavPath
@@ -267,8 +268,7 @@ def _volumes(
 def _zone_volumes(
     scenario: Scenario, frame: LocalFrame, clock: _Clock, zone: NoFlyZone
 ) -> list[Any]:
-    region = zone.region
-    boxes = np.concatenate([region.boxes, np.hstack([region.voxels, region.voxels + 1])])
+    boxes = region_boxes(zone.region, scenario.grid.shape)
     x0, y0, z0, x1, y1, z1 = ((boxes.astype(np.float64) - 0.5) * scenario.grid.voxel_size).T
     corners = np.stack([np.stack(c, axis=1) for c in ((x0, y0), (x1, y0), (x1, y1), (x0, y1))])
     vertices = corners.transpose(1, 0, 2).reshape(-1, 2)

@@ -1,8 +1,7 @@
 """What ``dtapp show`` draws, as plain data both renderers share (HTML and PNG).
 
-- Obstacles become a few merged boxes (:func:`merge_boxes`): the occupancy grid is cut into
-  runs along z, runs of equal z-extent are merged along y, then rectangles of equal (y, z)
-  extent along x. Every voxel of the union is in exactly one box and no box holds a free voxel.
+- Obstacles become a few merged boxes (:func:`dtapp.boxes.mask_to_boxes`): every voxel of
+  the union is in exactly one box and no box holds a free voxel.
 - Each NFZ likewise becomes merged boxes of its region, with its closed active window.
 - Each planned UAV becomes a :class:`Track`: its rows' times and positions in metres (voxel
   centre ``cell * voxel_size``). Interior rows where the velocity does not change (the middle
@@ -25,7 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp.model import Scenario, Solution, UavPath, VoxelSet
+from dtapp.boxes import mask_to_boxes, region_boxes
+from dtapp.model import Scenario, Solution, UavPath
 
 Boxes = NDArray[np.int64]
 """``(n, 6)`` half-open voxel boxes ``[x0, y0, z0, x1, y1, z1]``."""
@@ -126,64 +126,6 @@ def uav_colour(index: int) -> str:
     return f"#{round(r * 255):02x}{round(g * 255):02x}{round(b * 255):02x}"
 
 
-def merge_boxes(mask: NDArray[np.bool_]) -> Boxes:
-    """Cover the ``True`` voxels of a 3D ``mask`` exactly with disjoint half-open boxes."""
-    mask = np.asarray(mask, np.bool_)
-    if not mask.any():
-        return np.zeros((0, 6), np.int64)
-    # runs along z: +1 where a run starts, -1 just after it ends
-    padded = np.zeros((*mask.shape[:2], mask.shape[2] + 2), np.int8)
-    padded[:, :, 1:-1] = mask
-    edges = np.diff(padded, axis=2)
-    sx, sy, sz = np.nonzero(edges == 1)
-    ex, ey, ez = np.nonzero(edges == -1)
-    # nonzero walks in C order, so the k-th start and the k-th end belong to the same run
-    runs = np.stack([sx, sy, sz, ex + 1, ey + 1, ez], axis=1).astype(np.int64)
-    runs = _merge_along(runs, axis=1)
-    return _merge_along(runs, axis=0)
-
-
-def _merge_along(boxes: Boxes, axis: int) -> Boxes:
-    """Merge boxes that touch along ``axis`` and have the same extent on the other axes."""
-    others = [a for a in range(3) if a != axis]
-    keys = [boxes[:, a] for a in others] + [boxes[:, a + 3] for a in others]
-    order = np.lexsort([boxes[:, axis], *keys[::-1]])
-    b = boxes[order]
-    same_rest = np.ones(len(b), np.bool_)
-    same_rest[0] = False
-    for a in others:
-        same_rest[1:] &= (b[1:, a] == b[:-1, a]) & (b[1:, a + 3] == b[:-1, a + 3])
-    touching = np.zeros(len(b), np.bool_)
-    touching[1:] = same_rest[1:] & (b[1:, axis] == b[:-1, axis + 3])
-    first = np.flatnonzero(~touching)
-    last = np.append(first[1:] - 1, len(b) - 1)
-    merged = b[first].copy()
-    merged[:, axis + 3] = b[last, axis + 3]
-    return merged
-
-
-def region_boxes(region: VoxelSet, shape: tuple[int, int, int]) -> Boxes:
-    """Merged boxes of a voxel set, computed inside its bounding box only."""
-    parts = []
-    if len(region.boxes):
-        parts.append(region.boxes[:, :3])
-        parts.append(region.boxes[:, 3:] - 1)
-    if len(region.voxels):
-        parts.append(region.voxels)
-    if not parts:
-        return np.zeros((0, 6), np.int64)
-    corners = np.concatenate(parts)
-    lo = np.maximum(corners.min(axis=0), 0)
-    hi = np.minimum(corners.max(axis=0) + 1, shape)
-    local = VoxelSet(
-        voxels=region.voxels - lo,
-        boxes=region.boxes - np.concatenate([lo, lo]),
-    )
-    size = (int(hi[0] - lo[0]), int(hi[1] - lo[1]), int(hi[2] - lo[2]))
-    boxes = merge_boxes(local.mask(size))
-    return boxes + np.concatenate([lo, lo])
-
-
 def simplify_path(cells: NDArray[np.int64], times: NDArray[np.float64]) -> NDArray[np.int64]:
     """Indices of the rows to keep: the first, the last, and where the velocity changes."""
     n = len(times)
@@ -263,7 +205,7 @@ def build_scene(
         summary=summary,
         shape=grid.shape,
         voxel_size=vs,
-        obstacles=merge_boxes(scenario.obstacle_mask),
+        obstacles=mask_to_boxes(scenario.obstacle_mask),
         zones=zones,
         uav_ids=tuple(fleet.ids[:n_drawn]),
         colours=colours,
