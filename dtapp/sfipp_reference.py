@@ -21,17 +21,26 @@ the law where the paper's pseudo-code is loose:
   (exact closest approach, :mod:`dtapp.kernels.occupancy`); reaching the goal of an
   outbound leg adds those met during the handover wait. A hover is never split into
   several transitions, so ``c`` does not depend on how waits are written as rows.
-- **Order**: OPEN pops the lowest ``(c, tier, f, -g, seq)`` — fewest conflicts first, as in
-  the paper, then ``tier``, then ``f = g + h`` rounded down to a multiple of
-  :data:`ORDER_QUANTUM` seconds, deeper nodes on ties, then insertion order (deterministic).
-  The rounding makes estimates that differ only by float noise tie, so that the deepest of
-  them goes first: with an exact heuristic (a landmark at the goal, octile in open air)
-  every voxel of every optimal path has ``f`` within a few ulps of the optimum, and an
-  exact comparison would expand them all before the goal. The first arrival found is at
-  most one quantum later than the earliest. ``tier`` is 1 for the deferred expansions of
-  the ``defer`` pruning policy (expanded only when no tier-0 node of as few conflicts is
-  left), 0 otherwise: a pruned neighbour that avoids traffic beats a promising one that
-  meets it.
+- **Order**: OPEN pops the lowest ``(c, tier, f, rank, seq)`` — fewest conflicts first, as
+  in the paper, then ``tier``, then ``f = g + w h`` rounded down to a multiple of
+  :data:`ORDER_QUANTUM` seconds, then ``rank = -g`` (deeper nodes on ties), then insertion
+  order (deterministic). The rounding makes estimates that differ only by float noise tie,
+  so that the deepest of them goes first: with an exact heuristic (a landmark at the goal,
+  octile in open air) every voxel of every optimal path has ``f`` within a few ulps of the
+  optimum, and an exact comparison would expand them all before the goal. The first arrival
+  found is at most one quantum later than the earliest. ``tier`` is 1 for the deferred
+  expansions of the ``defer`` pruning policy (expanded only when no tier-0 node of as few
+  conflicts is left), 0 otherwise: a pruned neighbour that avoids traffic beats a promising
+  one that meets it.
+- **Blocked arrivals** (with traffic, :mod:`dtapp.goal_windows`): a state with no conflict
+  whose earliest arrival ``g + h`` falls in a time at which no conflict-free arrival is
+  possible is *raised*: its ``f`` becomes the first clear instant after it. On equal ``f``
+  a node at the goal goes first (rank ``-inf``), then raised states nearest the goal first
+  and, at one state, earliest ``g`` first (rank ``-(RAISED - (h RAISED_H + g))``), then the
+  rest, deepest first. Nearest first dives towards the goal through the blocked period;
+  earliest first at one state keeps its labels in the order of their arrivals, which the
+  closed-state rule below needs (a later label expanded first would close the state to an
+  earlier one).
 - **Dominance**: an arrival at ``g1`` dominates a later one at ``g2`` at the same (voxel,
   interval) state when it has no more conflicts (by bucket ``min(c, 3)``) and hovering there
   from ``g1`` to ``g2`` meets no soft obstacle: it could wait and do the same. So each node
@@ -74,7 +83,7 @@ from dtapp.kernels.occupancy import (
     hover_entry,
     move_window,
 )
-from dtapp.kernels.sfipp import ORDER_QUANTUM
+from dtapp.kernels.sfipp import ORDER_QUANTUM, RAISED, RAISED_H
 from dtapp.kernels.traffic import TrafficIndex
 from dtapp.legs import (
     LegRequest,
@@ -351,14 +360,19 @@ def plan_leg_reference(
     seq = 0
     weight = options.heuristic_weight
 
-    def key(c: int, g: float, hv: float) -> float:
-        """The order's ``f`` (see the module notes and :mod:`dtapp.goal_windows`)."""
-        f = g + weight * hv
-        if c == 0 and len(blocks):
-            f = max(f, first_clear(blocks, g + hv))
-        return order_key(f)
+    def key(c: int, g: float, hv: float, cell: Cell) -> tuple[float, float]:
+        """The order's ``f`` and tie rank (see the module notes)."""
+        f, rank = g + weight * hv, -g
+        if len(blocks):
+            if cell == goal_cell:
+                rank = -math.inf
+            elif c == 0:
+                clear = first_clear(blocks, g + hv)
+                if clear > f:
+                    f, rank = clear, -(RAISED - (hv * RAISED_H + g))
+        return order_key(f), rank
 
-    heap = [(0, 0, key(0, request.depart, h(start_cell)), -request.depart, seq, 0)]
+    heap = [(0, 0, *key(0, request.depart, h(start_cell), start_cell), seq, 0)]
     pruned_deadline = pruned_endurance = False
     expanded = 0
 
@@ -394,7 +408,7 @@ def plan_leg_reference(
         parent.append(n)
         interval_end.append(e)
         seq += 1
-        heapq.heappush(heap, (c_new, 0, key(c_new, g2, h(nxt)), -g2, seq, len(cells) - 1))
+        heapq.heappush(heap, (c_new, 0, *key(c_new, g2, h(nxt), nxt), seq, len(cells) - 1))
 
     def relax(n: int, js: list[int]) -> None:
         c, g, i_end = cells[n], arrival[n], interval_end[n]
@@ -456,8 +470,7 @@ def plan_leg_reference(
         relax(n, promising)
         if policy == "defer" and len(promising) < len(valid):
             seq += 1
-            k1 = key(c_n, arrival[n], h(c))
-            heapq.heappush(heap, (c_n, 1, k1, -arrival[n], seq, n))
+            heapq.heappush(heap, (c_n, 1, *key(c_n, arrival[n], h(c), c), seq, n))
     status: LegStatus = (
         "deadline" if pruned_deadline else "endurance" if pruned_endurance else "unreachable"
     )

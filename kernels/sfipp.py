@@ -654,13 +654,25 @@ def _kernels() -> _Kernels:
 
     first_clear_f = compile_kernel(first_clear, "func")
 
-    def order_f(c: int, g: float, h: float, weight: float, blocks: F64_2, n_blk: int) -> Any:
-        # the search order's f: g + w h, and for conflict-free states no earlier than the
-        # first instant a conflict-free arrival is possible (dtapp.goal_windows)
+    def order_f(
+        c: int, g: float, h: float, weight: float, blocks: F64_2, n_blk: int, at_goal: int
+    ) -> Any:
+        # (f, the heap's tie value, larger first) as dtapp.sfipp_reference's key(): f is
+        # g + w h, for conflict-free states no earlier than the first instant a
+        # conflict-free arrival is possible (dtapp.goal_windows); ties: g (deepest first),
+        # with blocked times the goal first, then raised states nearest the goal first and
+        # a state's labels earliest first
         f = g + weight * h
-        if c == 0 and n_blk > 0:
-            f = ti.max(f, first_clear_f(blocks, n_blk, g + h))
-        return f
+        tie = g
+        if n_blk > 0:
+            if at_goal != 0:
+                tie = ti.math.inf
+            elif c == 0:
+                clear = first_clear_f(blocks, n_blk, g + h)
+                if clear > f:
+                    f = clear
+                    tie = RAISED - (h * RAISED_H + g)
+        return ti.Vector([f, tie])
 
     key_f = compile_kernel(order_f, "func")
 
@@ -754,8 +766,8 @@ def _kernels() -> _Kernels:
             n_slots = 0
             seq = 0
             h0 = heur_f(sx, sy, sz, gx, gy, gz, kind, ca, cb, vs, speed, lm, floats, n_lm, ny, nz)
-            size = push_f(heap_i, heap_f, 0, 0, key_f(0, depart, h0, weight, blocks, n_blk),
-                          depart, 0, 0)  # fmt: skip
+            k0 = key_f(0, depart, h0, weight, blocks, n_blk, ti.cast(start_f == goal_f, ti.i32))
+            size = push_f(heap_i, heap_f, 0, 0, k0[0], k0[1], 0, 0)
             expanded = ti.cast(0, ti.i64)
             status = _EXHAUSTED
             goal_node = -1
@@ -957,8 +969,12 @@ def _kernels() -> _Kernels:
                                 node_f[n_nodes, 2] = e_end
                                 node_f[n_nodes, 3] = t0
                                 seq += 1
-                                fo = key_f(c_new, g2, hn, weight, blocks, n_blk)
-                                size = push_f(heap_i, heap_f, size, c_new * 2, fo, g2, seq, n_nodes)
+                                fo = key_f(
+                                    c_new, g2, hn, weight, blocks, n_blk, ti.cast(is_goal, ti.i32)
+                                )
+                                size = push_f(
+                                    heap_i, heap_f, size, c_new * 2, fo[0], fo[1], seq, n_nodes
+                                )
                                 n_nodes += 1
                 if tier == 0 and policy == 1 and mv[2] != mv[1]:
                     if size >= hcap:
@@ -970,8 +986,8 @@ def _kernels() -> _Kernels:
                             nz,
                         )  # fmt: skip
                         tier1 = cn * 2 + 1
-                        f1 = key_f(cn, g, hc, weight, blocks, n_blk)
-                        size = push_f(heap_i, heap_f, size, tier1, f1, g, seq, n)
+                        f1 = key_f(cn, g, hc, weight, blocks, n_blk, ti.cast(cf == goal_f, ti.i32))
+                        size = push_f(heap_i, heap_f, size, tier1, f1[0], f1[1], seq, n)
 
             length = 0
             if status == _FOUND:
@@ -997,6 +1013,11 @@ def _kernels() -> _Kernels:
 
 _NO_LANDMARKS = np.zeros((1, 1), np.float64)
 _NO_BLOCKS = np.zeros((1, 2), np.float64)
+RAISED = 2.0**34
+"""Tie values of raised states (:mod:`dtapp.sfipp_reference`) are ``RAISED - (h RAISED_H +
+g)``: above every plain tie (``g``), larger for a smaller ``h``, then for an earlier ``g``
+(resolved to about 4e-6 s)."""
+RAISED_H = 2.0**18
 
 _compiled_traffic = False
 _compile_lock = threading.Lock()
