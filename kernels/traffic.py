@@ -90,6 +90,8 @@ class TrafficIndex:
         """Each row's segments as inserted (compaction re-inserts them bit for bit)."""
         self._boxes: dict[int, NDArray[np.float64]] = {}
         """Each row's bounding box of positions, ``(2, 3)``: lowest, highest."""
+        self._box_table: tuple[NDArray[np.int64], NDArray[np.float64]] | None = None
+        """Rows ascending and their boxes ``(n, 2, 3)``, rebuilt after a change."""
 
     @property
     def max_radius(self) -> float:
@@ -120,6 +122,7 @@ class TrafficIndex:
         self.n_seg += n
         self._rows[row] = (start, n)
         self._paths[row] = segments
+        self._box_table = None
         self._boxes[row] = np.stack(
             [
                 np.minimum(segments.p0.min(axis=0), segments.p1.min(axis=0)),
@@ -137,6 +140,7 @@ class TrafficIndex:
             return
         del self._paths[row]
         del self._boxes[row]
+        self._box_table = None
         start, n = span
         self.seg_i[start : start + n, 1] = 0
         self.n_dead += n
@@ -189,14 +193,18 @@ class TrafficIndex:
         """Every living segment, rows ascending, each row's as inserted; with ``near`` (a
         point), only the rows whose path's bounding box comes within ``reach`` of it."""
         rows = sorted(self._paths)
-        if near is not None:
+        if near is not None and rows:
+            if self._box_table is None:
+                self._box_table = (
+                    np.array(rows, np.int64),
+                    np.stack([self._boxes[r] for r in rows]),
+                )
+            ids, boxes = self._box_table
             point = np.asarray(near, np.float64)
-            rows = [
-                r
-                for r in rows
-                if np.all(self._boxes[r][0] - reach <= point)
-                and np.all(point <= self._boxes[r][1] + reach)
-            ]
+            close = np.all(boxes[:, 0] - reach <= point, axis=1) & np.all(
+                point <= boxes[:, 1] + reach, axis=1
+            )
+            rows = ids[close].tolist()
         parts = [self._paths[r] for r in rows]
         if not parts:
             empty = np.zeros(0)

@@ -147,3 +147,24 @@ def test_removal_compacts_without_losing_paths() -> None:
     assert np.array_equal(kept.p1, paths[3].p1) and np.array_equal(kept.t0, paths[3].t0)
     assert np.array_equal(kept.uav, np.full(len(paths[3]), 3))
     assert math.isfinite(float(index.seg_f[: index.n_seg, 0].max()))
+
+
+def test_segments_near_a_point_are_the_rows_whose_box_reaches_it() -> None:
+    index = TrafficIndex(np.ones(4), 0.5)
+
+    def line(a: list[float], b: list[float]) -> Segments:
+        return Segments(
+            np.zeros(1, np.int32), np.array([0.0]), np.array([5.0]), np.array([a]), np.array([b])
+        )
+
+    index.insert(0, line([0, 0, 0], [10, 0, 0]))
+    index.insert(1, line([0, 20, 0], [10, 20, 0]))
+    index.insert(2, line([5, 5, 0], [5, 15, 0]))
+    near = index.segments(near=np.array([5.0, 3.0, 0.0]), reach=3.5)
+    assert sorted(set(near.uav.tolist())) == [0, 2]
+    assert len(index.segments(near=np.array([50.0, 50.0, 0.0]), reach=3.5)) == 0
+    index.remove(2)
+    index.insert(3, line([4, 4, 0], [6, 4, 0]))  # the row table is rebuilt after changes
+    near = index.segments(near=np.array([5.0, 3.0, 0.0]), reach=3.5)
+    assert sorted(set(near.uav.tolist())) == [0, 3]
+    np.testing.assert_array_equal(index.segments().uav, [0, 1, 3])
