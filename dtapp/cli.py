@@ -16,7 +16,7 @@ import typing
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
-from dtapp import jsontext
+from dtapp import argtypes, jsontext
 from dtapp.errors import DtappError
 
 EXIT_OK = 0
@@ -31,27 +31,6 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
-
-
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -98,10 +77,14 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--planner", default="sfipp-st", help="single-agent planner")
     plan.add_argument("--pruning", default="directional", help="neighbour pruning rule")
     plan.add_argument("--neighbourhood", default="collision-graph", help="LNS neighbourhood")
-    plan.add_argument("--neighbourhood-size", type=_positive_int, default=10, help="LNS N")
-    plan.add_argument("--time-limit", type=_positive, default=300.0, help="seconds (default 300)")
-    plan.add_argument("--seed", type=_non_negative_int, default=0, help="random seed")
-    plan.add_argument("--max-iterations", type=_non_negative_int, default=None, help="LNS cap")
+    plan.add_argument("--neighbourhood-size", type=argtypes.positive_int, default=10, help="LNS N")
+    plan.add_argument(
+        "--time-limit", type=argtypes.positive, default=300.0, help="seconds (default 300)"
+    )
+    plan.add_argument("--seed", type=argtypes.non_negative_int, default=0, help="random seed")
+    plan.add_argument(
+        "--max-iterations", type=argtypes.non_negative_int, default=None, help="LNS cap"
+    )
     plan.add_argument(
         "--heuristic", choices=["octile", "euclidean"], default="octile", help="leg heuristic"
     )
@@ -140,11 +123,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("experiment", help="exp1..exp4, an ablation name, or a TOML file")
     bench.add_argument("--agents", type=_int_list, help="fleet sizes, e.g. 10,50")
-    bench.add_argument("--seeds", type=_positive_int, help="instances per cell (seeds 1..N)")
+    bench.add_argument(
+        "--seeds", type=argtypes.positive_int, help="instances per cell (seeds 1..N)"
+    )
     bench.add_argument("--nfz", type=_int_list, help="NFZ counts, e.g. 0,2,4")
     bench.add_argument("--variants", type=_name_list, help="variants to run, e.g. pp,dtapp-iicr")
-    bench.add_argument("--time-limit", type=_positive, help="plan time limit per run (s)")
-    bench.add_argument("--workers", type=_positive_int, default=1, help="local runs at once")
+    bench.add_argument("--time-limit", type=argtypes.positive, help="plan time limit per run (s)")
+    bench.add_argument(
+        "--workers", type=argtypes.positive_int, default=1, help="local runs at once"
+    )
     bench.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786)")
     bench.add_argument("--out", required=True, help="output folder")
     bench.add_argument("--quiet", action="store_true", help="no progress on stderr")

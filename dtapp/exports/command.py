@@ -24,30 +24,12 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from dtapp import argtypes
+
 if TYPE_CHECKING:
     from dtapp.model import Scenario, UavPath
 
 _SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]*")
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def _non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not 0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -61,19 +43,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     f3548.add_argument(
         "--max-slice",
-        type=_positive,
+        type=argtypes.positive,
         default=1.0,
         help="longest volume of a UAV in motion, s (default 1)",
     )
     f3548.add_argument(
-        "--time-pad", type=_non_negative, default=0.0, help="widen each time window, s (default 0)"
+        "--time-pad",
+        type=argtypes.non_negative,
+        default=0.0,
+        help="widen each time window, s (default 0)",
     )
     csv = kinds.add_parser(
         "csv",
         help="trajectories sampled at a fixed rate (uav,t,x,y,z[,lat,lng,alt][,time])",
         description="Every UAV's centre at t_0 + k/rate and at every row time.",
     )
-    csv.add_argument("--rate", type=_positive, default=10.0, help="samples per second (default 10)")
+    csv.add_argument(
+        "--rate", type=argtypes.positive, default=10.0, help="samples per second (default 10)"
+    )
     qgc = kinds.add_parser(
         "qgc",
         help="one QGroundControl .plan mission per UAV into a folder",

@@ -9,41 +9,11 @@ The scenario is checked by :func:`dtapp.io.parse_scenario` before it is written 
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from typing import Any
 
+from dtapp import argtypes
 from dtapp.errors import DtappError
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def _non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -60,12 +30,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
     def map_flags(sub: argparse.ArgumentParser, voxel: float, ceiling: bool = True) -> None:
         sub.add_argument(
-            "--voxel-size", type=_positive, default=voxel, help=f"metres (default {voxel:g})"
+            "--voxel-size",
+            type=argtypes.positive,
+            default=voxel,
+            help=f"metres (default {voxel:g})",
         )
         if ceiling:
             sub.add_argument(
                 "--ceiling",
-                type=_non_negative,
+                type=argtypes.non_negative,
                 help="grid height, metres above the ground (default: tallest obstacle + 10)",
             )
         sub.add_argument("--name", help="scenario name (default: the file's stem)")
@@ -80,19 +53,25 @@ def configure(parser: argparse.ArgumentParser) -> None:
     heights = grid2d.add_mutually_exclusive_group()
     heights.add_argument(
         "--height",
-        type=_non_negative,
+        type=argtypes.non_negative,
         default=movingai.DEFAULT_HEIGHT_M,
         help=f"every building's height, metres (default {movingai.DEFAULT_HEIGHT_M:g})",
     )
     heights.add_argument(
-        "--seed", type=_seed, help="draw one height per block, uniform in [min, max]"
+        "--seed",
+        type=argtypes.non_negative_int,
+        help="draw one height per block, uniform in [min, max]",
     )
     lo, hi = movingai.DEFAULT_HEIGHT_RANGE_M
-    grid2d.add_argument("--min-height", type=_non_negative, default=lo, help=f"(default {lo:g})")
-    grid2d.add_argument("--max-height", type=_non_negative, default=hi, help=f"(default {hi:g})")
+    grid2d.add_argument(
+        "--min-height", type=argtypes.non_negative, default=lo, help=f"(default {lo:g})"
+    )
+    grid2d.add_argument(
+        "--max-height", type=argtypes.non_negative, default=hi, help=f"(default {hi:g})"
+    )
     grid2d.add_argument(
         "--tree-height",
-        type=_non_negative,
+        type=argtypes.non_negative,
         default=movingai.DEFAULT_TREE_HEIGHT_M,
         help=f"height of 'T' cells, metres (default {movingai.DEFAULT_TREE_HEIGHT_M:g})",
     )

@@ -13,20 +13,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from dtapp import argtypes
 from dtapp.errors import DtappError
 
 HTML_SUFFIXES = (".html", ".htm")
 PNG_SUFFIXES = (".png",)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
-    return value
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -39,7 +30,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--title", help="title drawn above the plot (default: scenario name)")
     parser.add_argument(
         "--max-uavs",
-        type=_positive_int,
+        type=argtypes.positive_int,
         default=None,
         help="draw only the first N UAVs of the fleet (default: all)",
     )
