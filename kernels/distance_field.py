@@ -18,6 +18,7 @@ from typing import Annotated, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from dtapp.kernels.grid import free_block_func
 from dtapp.kernels.runtime import compile_kernel, taichi
 from dtapp.kernels.sfipp import OFFSETS, _need_masks
 
@@ -36,6 +37,7 @@ MOVE_LENGTHS: NDArray[np.float64] = np.linalg.norm(OFFSETS.astype(np.float64), a
 @functools.cache
 def _kernel() -> Any:
     ti = taichi()
+    block_f = free_block_func()
 
     def less(k1: float, v1: int, k2: float, v2: int) -> Any:
         return k1 < k2 or (k1 == k2 and v1 < v2)
@@ -99,18 +101,7 @@ def _kernel() -> Any:
                     heap_k[i] = lk
                     heap_v[i] = lv
                     pos[lv] = i
-                cx = v // nyz
-                cy = (v // nz) % ny
-                cz = v % nz
-                block = 0
-                for q in range(27):
-                    x = cx + q // 9 - 1
-                    y = cy + (q // 3) % 3 - 1
-                    z = cz + q % 3 - 1
-                    # nested: Taichi's `and` does not short-circuit (no out-of-bounds read)
-                    if x >= 0 and x < nx and y >= 0 and y < ny and z >= 0 and z < nz:  # noqa: SIM102
-                        if free[(x * ny + y) * nz + z] != 0:
-                            block |= 1 << q
+                block = block_f(free, v // nyz, (v // nz) % ny, v % nz, nx, ny, nz)
                 for j in range(26):
                     mask = ti.cast(need[j], ti.i32)
                     q = j

@@ -88,6 +88,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from dtapp.kernels.grid import free_block_func
 from dtapp.kernels.runtime import compile_kernel, taichi
 from dtapp.kernels.traffic import EXITS, WINDOWS, TrafficIndex, traffic_funcs
 
@@ -192,6 +193,7 @@ class _Kernels:
 def _kernels() -> _Kernels:
     ti = taichi()
     fn = traffic_funcs()
+    block_f = free_block_func()
 
     def less(t1: int, f1: float, g1: float, s1: int, t2: int, f2: float, g2: float, s2: int) -> Any:
         # (t1, f1, -g1, s1) < (t2, f2, -g2, s2), as Python compares tuples.
@@ -321,16 +323,7 @@ def _kernels() -> _Kernels:
     ) -> Any:  # fmt: skip
         # (moves to relax, valid, promising) as 26-bit masks: Algorithm 2 for this node.
         nyz = ny * nz
-        # Free voxels of the 3x3x3 block around the node, bit 9(dx+1) + 3(dy+1) + dz+1.
-        block = 0
-        for q in range(27):
-            x = cx + q // 9 - 1
-            y = cy + (q // 3) % 3 - 1
-            z = cz + q % 3 - 1
-            # nested: Taichi's `and` does not short-circuit (no out-of-bounds read)
-            if x >= 0 and x < nx and y >= 0 and y < ny and z >= 0 and z < nz:  # noqa: SIM102
-                if free[(x * ny + y) * nz + z] != 0:
-                    block |= 1 << q
+        block = block_f(free, cx, cy, cz, nx, ny, nz)
         sector = (sign_f(gx - cx) + 1) * 9 + (sign_f(gy - cy) + 1) * 3 + sign_f(gz - cz) + 1
         valid = 0
         promising = 0
