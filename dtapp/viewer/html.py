@@ -103,6 +103,12 @@ def render_html(scene: Scene) -> str:
     )
 
 
+def _box_trace(go: Any, boxes: Boxes, voxel_size: float, **style: Any) -> Any:
+    """One ``Mesh3d`` of merged boxes (:func:`box_mesh`) with the given plotly style."""
+    x, y, z, i, j, k = box_mesh(boxes, voxel_size)
+    return go.Mesh3d(x=x, y=y, z=z, i=i, j=j, k=k, **style)
+
+
 def build_figure(scene: Scene) -> tuple[Any, dict[str, Any]]:
     """The plotly figure, and the index of each trace the player moves."""
     import plotly.graph_objects as go
@@ -110,16 +116,12 @@ def build_figure(scene: Scene) -> tuple[Any, dict[str, Any]]:
     fig = go.Figure()
     vs = scene.voxel_size
     if len(scene.obstacles):
-        x, y, z, i, j, k = box_mesh(scene.obstacles, vs)
         top = np.repeat((scene.obstacles[:, 5] - 0.5) * vs, 8)
         fig.add_trace(
-            go.Mesh3d(
-                x=x,
-                y=y,
-                z=z,
-                i=i,
-                j=j,
-                k=k,
+            _box_trace(
+                go,
+                scene.obstacles,
+                vs,
                 intensity=top,
                 colorscale=[[0.0, "#c9ced6"], [1.0, "#4a5568"]],
                 showscale=False,
@@ -135,17 +137,13 @@ def build_figure(scene: Scene) -> tuple[Any, dict[str, Any]]:
         fig.add_trace(_points(go, scene.deliveries, "deliveries", "diamond", "#2b6cb0", 4))
     zone_traces = []
     for zone in scene.zones:
-        x, y, z, i, j, k = box_mesh(zone.boxes, vs)
         text = html.escape(f"NFZ {zone.id}: active {zone.t_start:g} s .. {zone.t_end:g} s")
         zone_traces.append(len(fig.data))
         fig.add_trace(
-            go.Mesh3d(
-                x=x,
-                y=y,
-                z=z,
-                i=i,
-                j=j,
-                k=k,
+            _box_trace(
+                go,
+                zone.boxes,
+                vs,
                 color="#e53e3e",
                 opacity=ZONE_IDLE_OPACITY,
                 flatshading=True,
