@@ -112,6 +112,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="fewer-pairs",
         help="when an LNS repair is kept (default fewer-pairs)",
     )
+    plan.add_argument(
+        "--handover-clashes",
+        choices=["reject", "plan"],
+        default=PlanConfig.handover_clashes,
+        help="pairs of UAVs whose handovers provably cannot both be served: reject the later "
+        "one (default) or plan both anyway (the paper)",
+    )
     plan.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
     bench = sub.add_parser(
@@ -313,6 +320,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             neighbourhood=args.neighbourhood,
             neighbourhood_size=args.neighbourhood_size,
             acceptance=args.acceptance,
+            handover_clashes=args.handover_clashes,
             time_limit=args.time_limit,
             seed=args.seed,
             max_iterations=args.max_iterations,

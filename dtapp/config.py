@@ -41,6 +41,11 @@ class PlanConfig:
     """Order in which a neighbourhood's UAVs are replanned: a seeded random order each
     iteration (default, as MAPF-LNS2: the same order would keep rebuilding the same plan) or
     the priority order (the paper)."""
+    handover_clashes: Literal["reject", "plan"] = "reject"
+    """Pairs of UAVs whose handovers provably cannot both be served
+    (:mod:`dtapp.handover_clashes`): ``reject`` the one later in the priority order before
+    planning (default), or ``plan`` both and leave their conflict to the repair (the
+    paper)."""
     time_limit: float = 300.0
     """Seconds of planning (interpreter start and kernel compilation excluded)."""
     seed: int = 0

@@ -29,6 +29,7 @@ from typing import Protocol
 import numpy as np
 
 from dtapp.config import PlanConfig
+from dtapp.handover_clashes import handover_clashes
 from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, Segments, find_conflicts
 from dtapp.kernels.traffic import TrafficIndex
 from dtapp.landmarks import hub_landmarks
@@ -139,6 +140,18 @@ def _start(scenario: Scenario, config: PlanConfig, parts: Parts) -> _Run:
     )
 
 
+def _reject_clashes(run: _Run, order: list[int]) -> None:
+    """Reject one UAV of each pair that cannot both be served (``config.handover_clashes``)."""
+    if run.config.handover_clashes != "reject":
+        return
+    space = run.space
+    scenario = run.scenario
+    for clash in handover_clashes(
+        scenario, space.free, space.corner_cutting, order, run.options.landmarks
+    ):
+        run.rejected[clash.rejected] = clash.reason(scenario.fleet.ids)
+
+
 def _pairs(scenario: Scenario, paths: dict[int, UavPath], rows: list[int]) -> ConflictPairs:
     """Conflicting pairs (rule 5) among the paths of ``rows``."""
     segments = fleet_segments([paths[r] for r in rows], rows, scenario.grid.voxel_size)
@@ -175,6 +188,7 @@ def solve_iicr(
     run = _start(scenario, config, parts)
     neighbourhood = parts["neighbourhood"].create(config.neighbourhood)
     order = priority_order(scenario, config.seed)
+    _reject_clashes(run, order)
     history: list[int] = []
     iterations = 0
     initial = 0
@@ -182,7 +196,9 @@ def solve_iicr(
     interrupted = False
     try:
         for k, row in enumerate(order):
-            if run.elapsed() >= config.time_limit:
+            if row in run.rejected:  # a handover clash, settled before planning
+                pass
+            elif run.elapsed() >= config.time_limit:
                 run.rejected[row] = "not planned within the time limit"
             else:
                 run.plan_one(row)
@@ -323,14 +339,15 @@ def solve_pp(
     progress = progress or _Silent()
     run = _start(scenario, config, parts)
     order = priority_order(scenario, config.seed)
+    _reject_clashes(run, order)
     interrupted = False
     try:
         for k, row in enumerate(order):
-            if run.elapsed() >= config.time_limit:
+            if row in run.rejected:  # a handover clash, settled before planning
+                pass
+            elif run.elapsed() >= config.time_limit:
                 run.rejected[row] = "not planned within the time limit"
-                continue
-            path = run.plan_one(row)
-            if path is not None and run.conflicts[row] > 0:
+            elif run.plan_one(row) is not None and run.conflicts[row] > 0:
                 run.soft.remove(row)
                 del run.paths[row]
                 run.rejected[row] = "no conflict-free path meets its deadline and endurance"

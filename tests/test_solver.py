@@ -125,7 +125,8 @@ def test_a_uav_that_cannot_be_served_is_rejected_with_its_reason() -> None:
 def test_rejected_repairs_roll_back_and_the_best_plan_is_kept() -> None:
     # u1 hovers over u2's delivery for a long time and cannot do otherwise (its own mission),
     # u2's deadline forbids waiting: the conflict cannot be repaired; every repair attempt
-    # is rolled back and the returned plan is the best found, with its conflict count
+    # is rolled back and the returned plan is the best found, with its conflict count (the
+    # pair is a handover clash, planned anyway here: see test_handover_clashes.py)
     u1 = b.uav(
         "u1", hub=(5, 5, 0), delivery=(5, 5, 1), t_init=1.0, radius=1.0, wait=300.0, deadline=3.0
     )
@@ -133,7 +134,7 @@ def test_rejected_repairs_roll_back_and_the_best_plan_is_kept() -> None:
         "u2", hub=(0, 5, 1), delivery=(5, 5, 2), t_init=2.0, radius=1.0, wait=1.0, deadline=30.0
     )
     s = parse_scenario(b.scenario([u1, u2], shape=(11, 11, 4)))
-    solution = plan(s, dataclasses.replace(REF, max_iterations=4))
+    solution = plan(s, dataclasses.replace(REF, max_iterations=4, handover_clashes="plan"))
     report = validate(s, solution)
     assert report.rules_broken() == {"separation"}
     assert solution.status == "failed" and solution.stats["conflicts"] == 1
