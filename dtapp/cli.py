@@ -86,6 +86,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-iterations", type=argtypes.non_negative_int, default=None, help="LNS cap"
     )
     plan.add_argument(
+        "--repair-expansions",
+        type=argtypes.non_negative_int,
+        default=PlanConfig.repair_expansions,
+        help="expansions a UAV's search may take in an LNS repair before the UAV keeps its "
+        "old path (0: no cap)",
+    )
+    plan.add_argument(
         "--heuristic", choices=["octile", "euclidean"], default="octile", help="leg heuristic"
     )
     plan.add_argument(
@@ -111,6 +118,13 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["fewer-pairs", "all-planned", "conflict-free"],
         default="fewer-pairs",
         help="when an LNS repair is kept (default fewer-pairs)",
+    )
+    plan.add_argument(
+        "--window-takeoff",
+        choices=["on", "off"],
+        default="on",
+        help="delay a take-off to the delivery's first clear window when traffic there "
+        "blocks the earliest arrival (default on; off: the paper)",
     )
     plan.add_argument(
         "--handover-clashes",
@@ -321,6 +335,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             neighbourhood_size=args.neighbourhood_size,
             acceptance=args.acceptance,
             handover_clashes=args.handover_clashes,
+            repair_expansions=args.repair_expansions,
+            window_takeoff=args.window_takeoff == "on",
             time_limit=args.time_limit,
             seed=args.seed,
             max_iterations=args.max_iterations,

@@ -41,6 +41,12 @@ class PlanConfig:
     """Order in which a neighbourhood's UAVs are replanned: a seeded random order each
     iteration (default, as MAPF-LNS2: the same order would keep rebuilding the same plan) or
     the priority order (the paper)."""
+    window_takeoff: bool = True
+    """Delay the take-off of an outbound leg whose delivery is busy to the delivery's first
+    clear window (:mod:`dtapp.roundtrip`); ``False``: the paper's take-off."""
+    repair_expansions: int = 0
+    """Expansions a replanned UAV's search may take in a repair before the UAV keeps its
+    old path (0: no cap)."""
     handover_clashes: Literal["reject", "plan"] = "reject"
     """Pairs of UAVs whose handovers provably cannot both be served
     (:mod:`dtapp.handover_clashes`): ``reject`` the one later in the priority order before
@@ -69,5 +75,7 @@ class PlanConfig:
             raise ValueError(f"--heuristic-weight: must be >= 1, got {self.heuristic_weight}")
         if not self.max_traffic_wait >= 0.0:
             raise ValueError(f"--max-traffic-wait: must be >= 0, got {self.max_traffic_wait}")
+        if self.repair_expansions < 0:
+            raise ValueError(f"--repair-expansions: must be >= 0, got {self.repair_expansions}")
         if self.seed < 0:
             raise ValueError(f"--seed: must be >= 0, got {self.seed}")

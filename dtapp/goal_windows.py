@@ -23,15 +23,20 @@ against the search's own conflict test can only make the bound lower.
 from __future__ import annotations
 
 import bisect
+import math
 
 import numpy as np
 from numpy.typing import NDArray
 
 from dtapp.kernels.conflicts import Segments
-from dtapp.kernels.occupancy import PLAN_MARGIN
+from dtapp.kernels.occupancy import PLAN_MARGIN, SoftObstacles
+from dtapp.kernels.traffic import TrafficIndex
+from dtapp.legs import LegRequest
 
 EDGE = 1e-9
 """Seconds taken off each end of a blocked interval."""
+APPROACH_STEPS = 40
+"""Golden-section steps of :func:`_approach_end` (the bracket shrinks by 0.618 each)."""
 
 
 def blocked_arrivals(
@@ -42,10 +47,14 @@ def blocked_arrivals(
     self_row: int,
     point: NDArray[np.float64],
     wait: float,
+    speed: float = math.inf,
+    approach: float = 0.0,
 ) -> NDArray[np.float64]:
     """``(m, 2)`` sorted, disjoint open intervals of arrival times at ``point`` (metres) from
     which a hover of ``wait`` seconds would meet one of ``segments`` (``self_row``'s own
-    excluded). Any segments may be given: those that never come near add nothing."""
+    excluded), or the approach would: flying at most ``speed`` (m/s) from a start
+    ``approach`` metres away (see :func:`_approach_end`). Any segments may be given: those
+    that never come near add nothing."""
     keep = segments.uav != self_row
     t0, t1 = segments.t0[keep], segments.t1[keep]
     p0, p1 = segments.p0[keep], segments.p1[keep]
@@ -67,9 +76,49 @@ def blocked_arrivals(
     a = qa[moving]
     lo[moving] = np.maximum(t0[moving] + (-qb[moving] - root) / (2.0 * a), t0[moving])
     hi[moving] = np.minimum(t0[moving] + (-qb[moving] + root) / (2.0 * a), t1[moving])
+    near = hi > lo
+    if speed < math.inf and approach > 0.0 and near.any():
+        hi[near] = _approach_end(
+            lo[near], hi[near], t0[near], d0[near], u[near], rho[near], speed, approach
+        )
     lo, hi = lo - max(wait, 0.0) + EDGE, hi - EDGE
     real = hi > lo
     return merge_open(lo[real], hi[real])
+
+
+def _approach_end(
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    t0: NDArray[np.float64],
+    d0: NDArray[np.float64],
+    u: NDArray[np.float64],
+    rho: NDArray[np.float64],
+    speed: float,
+    approach: float,
+) -> NDArray[np.float64]:
+    """Per segment, an end ``E >= hi`` such that every arrival in ``(lo, E)`` meets it on the
+    way in. Arriving at ``t``, the UAV is at time ``tau <= t`` within ``speed (t - tau)`` of
+    the goal, and airborne while that is less than ``approach`` (its start is farther); the
+    segment, at ``d(tau)`` from the goal, is then closer than ``rho`` whenever
+    ``d(tau) + speed (t - tau) < rho``. So each ``tau`` of ``[lo, hi]`` blocks
+    ``[tau, tau + min(approach, rho - d(tau)) / speed)``; their union is ``(lo, E)`` with
+    ``E`` the largest ``tau + min(...)``, a concave function of ``tau`` (``d`` is convex
+    along a straight move), maximised by golden-section search. Any ``tau`` gives a sound
+    ``E``; the search only makes it larger."""
+
+    def end(tau: NDArray[np.float64]) -> NDArray[np.float64]:
+        d = np.linalg.norm(d0 + u * (tau - t0)[:, None], axis=1)
+        return tau + np.clip(np.minimum(approach, rho - d), 0.0, None) / speed
+
+    a, b = lo.copy(), hi.copy()
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(APPROACH_STEPS):
+        m1 = b - ratio * (b - a)
+        m2 = a + ratio * (b - a)
+        left = end(m1) >= end(m2)
+        b = np.where(left, m2, b)
+        a = np.where(left, a, m1)
+    return np.maximum.reduce([hi, end(lo), end(hi), end(0.5 * (a + b))])
 
 
 def merge_open(lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -94,3 +143,33 @@ def first_clear(blocks: NDArray[np.float64], t: float) -> float:
     if i < len(blocks) and blocks[i, 0] < t:
         return float(blocks[i, 1])
     return t
+
+
+def goal_blocks(
+    soft: TrafficIndex | SoftObstacles, voxel_size: float, request: LegRequest, self_row: int
+) -> NDArray[np.float64]:
+    """:func:`blocked_arrivals` at ``request.goal`` among the paths of ``soft`` (either
+    store; from a :class:`TrafficIndex`, only the rows whose paths come near the goal)."""
+    point = np.asarray(request.goal, np.float64) * voxel_size
+    if isinstance(soft, TrafficIndex):
+        reach = request.radius + soft.max_radius + soft.safety_buffer + 1.0
+        segments = soft.segments(near=point, reach=reach)
+    else:
+        segments = Segments(soft.uav, soft.t0, soft.t1, soft.p0, soft.p1)
+    return blocked_arrivals(
+        segments,
+        soft.radius,
+        soft.safety_buffer,
+        request.radius,
+        self_row,
+        point,
+        request.goal_wait,
+        request.speed,
+        approach_distance(request, voxel_size),
+    )
+
+
+def approach_distance(request: LegRequest, voxel_size: float) -> float:
+    """Metres between the leg's start and goal (the UAV is airborne nearer the goal)."""
+    gap = np.asarray(request.goal, np.float64) - np.asarray(request.start, np.float64)
+    return float(np.linalg.norm(gap)) * voxel_size

@@ -82,6 +82,10 @@ class SearchOptions:
     most ``w`` times the optimal remaining flight time later, and far fewer states are
     expanded when traffic forces delays. Deadline and endurance pruning use the plain
     (admissible) ``g + h`` whatever the weight."""
+    window_takeoff: bool = True
+    """Outbound legs whose earliest arrival the traffic at the delivery blocks first try a
+    take-off delayed to the delivery's first clear window (:mod:`dtapp.roundtrip`);
+    ``False``: the paper's take-off at ``t_init`` (or an NFZ's closing)."""
     landmarks: LandmarkTable | None = None
     """Distance fields that strengthen the heuristic to ``max(h, landmark bound)``
     (:mod:`dtapp.landmarks`); ``None``: the plain heuristic (the paper)."""

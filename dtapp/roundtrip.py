@@ -7,6 +7,17 @@ candidate times for which both legs meet the deadline and the endurance: ``t_ini
 each instant an NFZ closes after it. Each leg search then starts airborne at a known time,
 which keeps the safe-interval dominance exact (an earlier arrival always dominates).
 Outbound missions have one leg and end on arrival.
+
+**Window take-off** (``SearchOptions.window_takeoff``, an improvement on the paper): when the
+other UAVs' traffic at the delivery blocks every conflict-free arrival until an instant ``F``
+later than the earliest flight could arrive (:mod:`dtapp.goal_windows`), the outbound leg is
+first tried with a take-off delayed on the ground to ``F`` minus the shortest static flight
+time, under a small expansion cap. No conflict-free arrival is earlier than ``F``, so a
+conflict-free path from that take-off arriving before the delivery's next blocked period is
+kept; it is at most that clear window's length later than the earliest conflict-free one. Any
+other outcome falls back to the full search from ``t_init``. Without it, the search must
+expand every conflict-free state that could reach the delivery before ``F`` (hundreds of
+thousands for a delivery next to a busy hub) before it finds a path that waits them out.
 """
 
 from __future__ import annotations
@@ -19,6 +30,7 @@ from typing import TypeAlias
 import numpy as np
 from numpy.typing import NDArray
 
+from dtapp.goal_windows import first_clear, goal_blocks
 from dtapp.intervals import safe_intervals
 from dtapp.kernels.occupancy import SoftObstacles
 from dtapp.kernels.traffic import TrafficIndex
@@ -101,25 +113,25 @@ def plan_roundtrip(
             break
         if landmarks is not None and out_options is options:
             out_options = replace(options, landmarks=landmarks.towards(delivery, hub))
-        out = leg_planner(
-            space,
-            LegRequest(
-                start=hub,
-                goal=delivery,
-                depart=t0,
-                speed=speed,
-                exempt=(hub, delivery),
-                latest_arrival=deadline,
-                on_ground=True,
-                airborne_budget=endurance - tail,
-                radius=radius,
-                goal_wait=0.0 if outbound else wait,
-            ),
-            out_options,
-            soft,
-            row,
+        request = LegRequest(
+            start=hub,
+            goal=delivery,
+            depart=t0,
+            speed=speed,
+            exempt=(hub, delivery),
+            latest_arrival=deadline,
+            on_ground=True,
+            airborne_budget=endurance - tail,
+            radius=radius,
+            goal_wait=0.0 if outbound else wait,
         )
-        expanded += out.expanded
+        out = None
+        if options.window_takeoff and soft is not None and legs == 0:
+            out, spent = _window_takeoff(space, request, h_out, out_options, leg_planner, soft, row)
+            expanded += spent
+        if out is None:
+            out = leg_planner(space, request, out_options, soft, row)
+            expanded += out.expanded
         legs += 1
         if out.status == "budget":
             return RoundtripResult(None, _reason(out, "outbound"), expanded, legs, stopped=True)
@@ -156,6 +168,45 @@ def plan_roundtrip(
         if back.status == "unreachable":
             break
     return RoundtripResult(None, reason, expanded, legs)
+
+
+WINDOW_EXPANSIONS = 50_000
+"""Expansion cap of each window take-off try (see the module docstring)."""
+WINDOW_TRIES = 3
+"""Clear windows tried, in order, before the full search."""
+
+
+def _window_takeoff(
+    space: SearchSpace,
+    request: LegRequest,
+    flight: float,
+    options: SearchOptions,
+    leg_planner: LegPlanner,
+    soft: SoftStore,
+    row: int,
+) -> tuple[LegResult | None, int]:
+    """The outbound leg taken off for one of the delivery's first clear windows, or ``None``
+    (not tried: the earliest arrival is not blocked; or none kept), and the expansions."""
+    blocks = goal_blocks(soft, space.voxel_size, request, row)
+    earliest = request.depart + flight
+    opens = first_clear(blocks, earliest)
+    if opens <= earliest:
+        return None, 0
+    capped = replace(options, max_expansions=min(options.max_expansions, WINDOW_EXPANSIONS))
+    spent = 0
+    for _ in range(WINDOW_TRIES):
+        if opens > request.latest_arrival:
+            break
+        later = blocks[blocks[:, 0] >= opens]
+        closes = float(later[0, 0]) if len(later) else math.inf
+        leg = leg_planner(space, replace(request, depart=opens - flight), capped, soft, row)
+        spent += leg.expanded
+        if leg.found and leg.conflicts == 0 and leg.arrival < closes:
+            return leg, spent
+        if not len(later):
+            break
+        opens = float(later[0, 1])
+    return None, spent
 
 
 def _reason(leg: LegResult, which: str) -> str:

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp.goal_windows import blocked_arrivals
+from dtapp.goal_windows import goal_blocks
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import SoftObstacles
 from dtapp.kernels.sfipp import CompiledSearch
@@ -161,24 +161,6 @@ def _grouped(store: _Store) -> list[NDArray[Any]]:
     return [uav, *columns]
 
 
-def goal_blocks(
-    index: TrafficIndex, space: SearchSpace, request: LegRequest, self_row: int
-) -> NDArray[np.float64]:
-    """:func:`dtapp.goal_windows.blocked_arrivals` at the request's goal, from the rows of
-    ``index`` whose paths come near it."""
-    point = np.asarray(request.goal, np.float64) * space.voxel_size
-    reach = request.radius + index.max_radius + index.safety_buffer + 1.0
-    return blocked_arrivals(
-        index.segments(near=point, reach=reach),
-        index.radius,
-        index.safety_buffer,
-        request.radius,
-        self_row,
-        point,
-        request.goal_wait,
-    )
-
-
 def plan_leg_kernel(
     space: SearchSpace,
     request: LegRequest,
@@ -197,7 +179,7 @@ def plan_leg_kernel(
     table = options.landmarks
     blocks = None
     if index is not None and index.n_seg > index.n_dead:
-        blocks = goal_blocks(index, space, request, self_row)
+        blocks = goal_blocks(index, space.voxel_size, request, self_row)
     outcome = compiled_search(space).plan(
         request.start,
         request.goal,

@@ -72,7 +72,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp.goal_windows import blocked_arrivals, first_clear
+from dtapp.goal_windows import approach_distance, blocked_arrivals, first_clear
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import (
     PLAN_MARGIN,
@@ -248,9 +248,9 @@ class _Traffic:
                 out.add(t)
         return sorted(out)
 
-    def goal_blocks(self, goal: Cell, wait: float) -> NDArray[np.float64]:
-        """Arrival times at ``goal`` from which no conflict-free hover of ``wait`` seconds
-        is possible (:func:`dtapp.goal_windows.blocked_arrivals`)."""
+    def goal_blocks(self, request: LegRequest) -> NDArray[np.float64]:
+        """Arrival times at the goal from which no conflict-free approach and hover of the
+        handover is possible (:func:`dtapp.goal_windows.blocked_arrivals`)."""
         if self.soft is None:
             return np.zeros((0, 2), np.float64)
         s = self.soft
@@ -261,8 +261,10 @@ class _Traffic:
             s.safety_buffer,
             self.radius,
             self.self_row,
-            np.asarray(self._point(goal), np.float64),
-            wait,
+            np.asarray(self._point(request.goal), np.float64),
+            request.goal_wait,
+            request.speed,
+            approach_distance(request, self.vs),
         )
 
     def goal_wait(self, goal: Cell, t: float, wait: float) -> set[int]:
@@ -295,7 +297,7 @@ def plan_leg_reference(
     sfi = space.intervals
     keep, policy = options.pruning.keep, options.pruning.policy
     traffic = _Traffic(soft, self_row, request.radius, vs)
-    blocks = traffic.goal_blocks(request.goal, request.goal_wait)
+    blocks = traffic.goal_blocks(request)
 
     def intervals(c: Cell) -> list[tuple[float, float]]:
         if c in exempt:

@@ -37,10 +37,11 @@ from dtapp.legs import LegRequest, SearchOptions, SearchSpace
 from dtapp.model import Scenario, Solution, Status, UavPath, lower_bound_times
 from dtapp.plugin_manager import Parts, default_parts
 from dtapp.repair import RepairState
-from dtapp.roundtrip import LegPlanner, plan_roundtrip, search_space
+from dtapp.roundtrip import LegPlanner, RoundtripResult, plan_roundtrip, search_space
 from dtapp.segments import fleet_segments, path_segments
 from dtapp.tolerances import SEPARATION_TOL
 
+CAPPED = "its repair search ran out of expansions"
 FIRST_EXPANSION_CAP = 250_000
 """Expansions a leg search may take before the time limit is checked again (then 4x more)."""
 
@@ -81,10 +82,18 @@ class _Run:
     def elapsed(self) -> float:
         return time.perf_counter() - self.started
 
-    def plan_one(self, row: int) -> UavPath | None:
+    def plan_one(self, row: int, cap: int | None = None) -> UavPath | None:
         # Leg searches are capped so that the time limit is checked between tries: a capped
         # try that proved nothing is repeated with a 4x cap (same result as one uncapped
         # search, at most a third more work) unless its likely cost overruns the limit.
+        # With ``cap``, one try of at most that many expansions (the reason says CAPPED).
+        if cap is not None:
+            options = replace(self.options, max_expansions=cap)
+            result = plan_roundtrip(
+                self.scenario, self.space, row, options, self.leg_planner, self.soft
+            )
+            self.expanded += result.expanded
+            return self._keep(row, result, CAPPED)
         cap = min(FIRST_EXPANSION_CAP, self.options.max_expansions)
         while True:
             started = time.perf_counter()
@@ -99,8 +108,11 @@ class _Run:
             if self.elapsed() + 4 * (time.perf_counter() - started) > self.config.time_limit:
                 self.rejected[row] = "not planned within the time limit"
                 return None
+        return self._keep(row, result, result.reason)
+
+    def _keep(self, row: int, result: RoundtripResult, stopped_reason: str) -> UavPath | None:
         if result.path is None:
-            self.rejected[row] = result.reason
+            self.rejected[row] = stopped_reason if result.stopped else result.reason
             return None
         self.paths[row] = result.path
         self.conflicts[row] = result.conflicts
@@ -127,6 +139,7 @@ def _start(scenario: Scenario, config: PlanConfig, parts: Parts) -> _Run:
         max_traffic_wait=config.max_traffic_wait,
         heuristic_weight=config.heuristic_weight,
         landmarks=landmarks,
+        window_takeoff=config.window_takeoff,
     )
     return _Run(
         scenario=scenario,
@@ -252,7 +265,12 @@ def _repair(
         del run.paths[r]
     ok = True
     for r in chosen:
-        path = run.plan_one(r)
+        path = run.plan_one(r, cap=run.config.repair_expansions or None)
+        if path is None and run.rejected.get(r) == CAPPED:
+            del run.rejected[r]  # kept as it was: its search ran out of expansions
+            path = run.paths[r] = old[r]
+            run.conflicts[r] = old_conflicts[r]
+            run.soft.insert(r, path_segments(old[r], r, run.scenario.grid.voxel_size))
         if path is None:
             run.rejected.pop(r, None)  # it was served before: this is a failed repair only
             ok = False

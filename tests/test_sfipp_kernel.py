@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from dtapp import parse_scenario
+from dtapp.goal_windows import goal_blocks
 from dtapp.kernels import sfipp as ksfipp
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import SoftObstacles
@@ -22,7 +23,7 @@ from dtapp.plugins.pruning import directional, directional_paper, no_pruning
 from dtapp.pruning import OFFSETS
 from dtapp.roundtrip import LegPlanner, plan_roundtrip, search_space
 from dtapp.segments import path_segments
-from dtapp.sfipp import compiled_search, goal_blocks, plan_leg_kernel, traffic_index
+from dtapp.sfipp import compiled_search, plan_leg_kernel, traffic_index
 from dtapp.sfipp_reference import plan_leg_reference
 from tests import builders as b
 from tests.search_helpers import static_distances, validate_alone
@@ -612,7 +613,7 @@ def test_traffic_capacity_growth_and_stamp_wrap_give_the_same_result() -> None:
                 max_expansions=options.max_expansions, traffic=index, self_row=row,
                 radius=request.radius, goal_wait=request.goal_wait,
                 max_traffic_wait=options.max_traffic_wait,
-                goal_blocks=goal_blocks(index, space, request, row),
+                goal_blocks=goal_blocks(index, space.voxel_size, request, row),
             )  # fmt: skip
             assert out.status == reference.status
             assert out.conflicts == reference.conflicts

@@ -77,10 +77,11 @@ def test_nfz_over_the_only_corridor_opens_mid_mission() -> None:
     assert solution.paths[0].times[-1] > 20.0
 
 
-def test_pp_misses_deadlines_that_iicr_meets() -> None:
-    # a one-voxel corridor with one passing bay, used both ways: PP plans u0 first (straight),
-    # then u1 has no conflict-free path by its deadline and is rejected; DTAPP-IICR's repair
-    # replans u0 against u1 instead, and u0 waits in the bay (arriving at about 13.4 s)
+def corridor_pair() -> Scenario:
+    """A one-voxel corridor with one passing bay, used both ways by two UAVs whose deadlines
+    leave no time to go round: PP plans u0 first (straight), then u1 has no conflict-free
+    path by its deadline; a repair replans u0 against u1, and u0 waits in the bay (arriving
+    at about 13.4 s)."""
     obstacles = np.ones((10, 3, 1), dtype=bool)
     obstacles[:, 1, 0] = False
     obstacles[4, 0, 0] = False  # a passing bay
@@ -105,7 +106,11 @@ def test_pp_misses_deadlines_that_iicr_meets() -> None:
     data = b.scenario(
         [u0, u1], shape=(10, 3, 1), obstacles={"voxels": np.argwhere(obstacles).tolist()}
     )
-    s = parse_scenario(data)
+    return parse_scenario(data)
+
+
+def test_pp_misses_deadlines_that_iicr_meets() -> None:
+    s = corridor_pair()
     pp = solve(s, solver="pp")
     assert pp.status == "partial" and len(pp.rejected) == 1
     iicr = solve(s)
@@ -201,3 +206,16 @@ def test_capped_leg_searches_retried_give_the_same_plan(monkeypatch: pytest.Monk
     for p, q in zip(whole.paths, capped.paths, strict=True):
         assert np.array_equal(p.cells, q.cells) and np.array_equal(p.times, q.times)
     assert capped.stats["expansions"] > whole.stats["expansions"]  # the retries were made
+
+
+def test_a_capped_repair_search_keeps_the_old_path() -> None:
+    # with a cap of one expansion no repair search can finish: every replanned UAV keeps its
+    # path, so the repair changes nothing; with a generous cap the repair succeeds
+    s = corridor_pair()
+    initial = plan(s, dataclasses.replace(REF, max_iterations=0))
+    assert initial.stats["conflicts"] == 1
+    stuck = plan(s, dataclasses.replace(REF, max_iterations=3, repair_expansions=1))
+    assert [p.times.tolist() for p in stuck.paths] == [p.times.tolist() for p in initial.paths]
+    assert stuck.stats["conflicts_history"] == [1, 1, 1]
+    assert stuck.rejected == ()
+    assert solve(s, repair_expansions=10**6).status == "solved"
