@@ -81,7 +81,9 @@ def blocked_arrivals(
         hi[near] = _approach_end(
             lo[near], hi[near], t0[near], d0[near], u[near], rho[near], speed, approach
         )
-    lo, hi = lo - max(wait, 0.0) + EDGE, hi - EDGE
+    # only segments that do enter the ball block anything (one whose ball crossing lies
+    # outside its time span has lo > hi, and widening by the wait must not make it real)
+    lo, hi = lo[near] - max(wait, 0.0) + EDGE, hi[near] - EDGE
     real = hi > lo
     return merge_open(lo[real], hi[real])
 

@@ -87,3 +87,58 @@ def test_merge_keeps_touching_intervals_apart() -> None:
     # the shared end instant 2.0 is free
     assert first_clear(merged, 2.0) == 2.0
     assert first_clear(merged, 1.5) == 2.0
+
+
+def test_the_approach_extends_a_hover_block_by_the_time_to_fly_clear() -> None:
+    radius = np.array([0.5, 1.0])
+    point = np.array([10.0, 10.0, 2.0])
+    # UAV 1 hovers 1 m from the goal on [5, 9]: an arrival before 9 + (rho - 1) / speed
+    # would have been within rho of it on the way in
+    segments = segments_of([(1, 5.0, 9.0, [11.0, 10.0, 2.0], [11.0, 10.0, 2.0])])
+    rho = 0.5 + 1.0 + 0.5 + PLAN_MARGIN
+    far = blocked_arrivals(segments, radius, 0.5, 0.5, 0, point, 3.0, speed=2.0, approach=50.0)
+    np.testing.assert_allclose(far, [[2.0, 9.0 + (rho - 1.0) / 2.0]], atol=1e-8)
+    # a start 0.5 m away: the UAV may still be on the ground until 0.25 s before arriving
+    near = blocked_arrivals(segments, radius, 0.5, 0.5, 0, point, 3.0, speed=2.0, approach=0.5)
+    np.testing.assert_allclose(near, [[2.0, 9.25]], atol=1e-8)
+
+
+def test_approach_blocks_are_certain_conflicts_and_contain_the_hover_blocks() -> None:
+    rng = np.random.default_rng(5)
+    radius = rng.uniform(0.3, 1.5, 8)
+    rows = []
+    for k in range(50):
+        t0 = float(rng.uniform(0, 50))
+        p0 = rng.uniform(2, 10, 3)
+        p1 = p0 + rng.uniform(-4, 4, 3) * (k % 4 != 0)
+        rows.append((int(rng.integers(1, 8)), t0, t0 + float(rng.uniform(0.5, 6)), p0, p1))
+    segments = segments_of(rows)  # type: ignore[arg-type]
+    point, mine, buffer, wait, speed, approach = np.array([6.0, 6.0, 6.0]), 0.7, 0.5, 2.0, 1.5, 2.5
+    hover = blocked_arrivals(segments, radius, buffer, mine, 0, point, wait)
+    cone = blocked_arrivals(segments, radius, buffer, mine, 0, point, wait, speed, approach)
+    for lo, hi in hover:
+        assert np.any((cone[:, 0] <= lo) & (hi <= cone[:, 1]))
+    assert (cone[:, 1] - cone[:, 0]).sum() > (hover[:, 1] - hover[:, 0]).sum() + 0.1
+
+    def certain(t: float) -> bool:
+        # hovering at the goal on [t, t + wait], or on the way in: at tau the UAV is within
+        # speed (t - tau) < approach of the goal
+        before = np.linspace(t - approach / speed, t, 4001)[1:]
+        after = np.linspace(t, t + wait, 2001)
+        for uav, a, b, p0, p1 in rows:
+            rho = mine + radius[uav] + buffer + PLAN_MARGIN
+            for taus, slack in ((after, 0.0), (before, speed)):
+                inside = taus[(taus > a) & (taus < b)]
+                at = p0 + (p1 - p0) * ((inside - a) / (b - a))[:, None]
+                d = np.linalg.norm(at - point, axis=1) + slack * (t - inside)
+                if np.any(d < rho):
+                    return True
+        return False
+
+    checked = 0
+    for lo, hi in cone:
+        for t in np.linspace(lo, hi, 40)[1:-1]:
+            if min(t - lo, hi - t) > 0.01:
+                assert certain(float(t)), t
+                checked += 1
+    assert checked > 50
