@@ -52,7 +52,7 @@ the law where the paper's pseudo-code is loose:
   it); a popped node is skipped likewise. Without traffic this is plain SIPP: each state is
   expanded once per bucket.
 - **Ground delay**: from the ground at the start of an outbound leg, each first move is also
-  tried departing at the first eight instants at which nearby traffic clears the hub.
+  tried departing at the first ``EXITS`` (8) instants at which nearby traffic clears the hub.
 - **Pruning** (Algorithm 2) comes as a table (:mod:`dtapp.pruning`); the goal is always kept.
   ``fallback``: if no *free* neighbour is promising, all free neighbours are expanded.
   ``defer``: the free, non-promising neighbours are expanded by a tier-1 entry.
@@ -84,7 +84,7 @@ from dtapp.kernels.occupancy import (
     move_window,
 )
 from dtapp.kernels.sfipp import ORDER_QUANTUM, RAISED, RAISED_H
-from dtapp.kernels.traffic import TrafficIndex
+from dtapp.kernels.traffic import EXITS, TrafficIndex
 from dtapp.legs import (
     LegRequest,
     LegResult,
@@ -101,7 +101,7 @@ BUCKETS = 4
 """Conflict buckets of the dominance test: c = 0, 1, 2 and 3 or more."""
 CLOSED_LABELS = 4
 """Expanded arrivals remembered per (state, bucket), round robin."""
-GROUND_CANDIDATES = 8
+GROUND_CANDIDATES = EXITS
 """Extra take-off times tried from the ground: the first instants traffic leaves the hub."""
 
 _ORDER_SCALE = 1.0 / ORDER_QUANTUM

@@ -8,9 +8,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from dtapp import parse_scenario, validate
+from dtapp import parse_scenario, roundtrip, validate
 from dtapp.config import PlanConfig
-from dtapp.model import Scenario, Solution
+from dtapp.model import Scenario, Solution, UavPath
 from dtapp.solver import plan, priority_order
 from tests import builders as b
 
@@ -219,3 +219,42 @@ def test_a_capped_repair_search_keeps_the_old_path() -> None:
     assert stuck.stats["conflicts_history"] == [1, 1, 1]
     assert stuck.rejected == ()
     assert solve(s, repair_expansions=10**6).status == "solved"
+
+
+def window_scenario() -> Scenario:
+    # "b" hands over for 15 s next to u's delivery, from 5 s: u's earliest arrival (8 s) is
+    # blocked until b has left and flown clear
+    blocker = b.uav("b", hub=(12, 4, 1), delivery=(8, 4, 1), t_init=1.0, wait=15.0, radius=0.5)
+    u = b.uav("u", hub=(1, 4, 1), delivery=(7, 4, 1), t_init=2.0, wait=2.0, radius=0.5)
+    return parse_scenario(b.scenario([blocker, u], shape=(14, 9, 3), safety_buffer=0.5))
+
+
+@pytest.mark.parametrize("planner", ["sfipp-st", "sfipp-st-reference"])
+def test_a_busy_delivery_delays_the_takeoff_to_its_clear_window(
+    planner: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    s = window_scenario()
+    kept: list[float] = []
+    try_window = roundtrip._window_takeoff
+
+    def spy(*args: Any) -> Any:
+        leg, spent = try_window(*args)
+        if leg is not None:
+            kept.append(float(leg.times[0]))
+        return leg, spent
+
+    monkeypatch.setattr(roundtrip, "_window_takeoff", spy)
+    window = solve(s, planner=planner, max_iterations=0)
+    assert len(kept) == 1 and kept[0] - 2.0 > 10.0  # u's try, taken off late, was kept
+    full = solve(s, planner=planner, max_iterations=0, window_takeoff=False)
+    assert window.status == full.status == "solved"
+    u_window, u_full = window.paths[1], full.paths[1]
+    assert u_window.uav == "u"
+
+    def arrival(p: UavPath) -> float:
+        return float(p.times[p.cells.tolist().index([7, 4, 1])])
+
+    # the same (earliest conflict-free) arrival, reached by waiting on the ground
+    assert abs(arrival(u_window) - arrival(u_full)) < 1e-6
+    assert arrival(u_window) > 20.0
+    assert u_window.times[0] == kept[0]
