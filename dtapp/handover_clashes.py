@@ -91,7 +91,7 @@ class _Flights:
         self.corner_cutting = corner_cutting
         self.landmarks = landmarks
         self._builder: FieldBuilder | None = None
-        self._cells = np.indices(free.shape).reshape(3, -1).T
+        self._cells: NDArray[np.int64] | None = None
 
     def within(self, row: int, limit: float) -> bool:
         """Whether UAV ``row`` can fly from its hub to its delivery in ``limit`` metres."""
@@ -106,8 +106,9 @@ class _Flights:
             return 0.0 <= distance <= edges
         if not self.free[x, y, z]:
             return False
-        if self._builder is None:
+        if self._builder is None or self._cells is None:
             self._builder = FieldBuilder(self.free, self.corner_cutting)
+            self._cells = np.indices(self.free.shape).reshape(3, -1).T
         guide = np.ascontiguousarray(octile3d(self._cells, fleet.delivery[row]))
         start = (hub[0] * ny + hub[1]) * nz + hub[2]
         # most flights are within a few edges of the octile estimate: try that first

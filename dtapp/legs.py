@@ -9,7 +9,7 @@ from NFZs. Times are those of the UAV's centre at voxel centres (solution rows).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -65,6 +65,10 @@ class LegRequest:
     """The UAV's radius (for soft conflicts)."""
     goal_wait: float = 0.0
     """Seconds the UAV must stay at ``goal`` (the handover); conflicts during it count."""
+    goal_blocks: NDArray[np.float64] | None = field(default=None, compare=False, repr=False)
+    """:func:`dtapp.goal_windows.goal_blocks` of this request against the soft obstacles it
+    is planned with, when the caller has them already (they do not depend on ``depart``);
+    ``None``: the planner computes them."""
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,11 @@ Outbound missions have one leg and end on arrival.
 other UAVs' traffic at the delivery blocks every conflict-free arrival until an instant ``F``
 later than the earliest flight could arrive (:mod:`dtapp.goal_windows`), the outbound leg is
 first tried with a take-off delayed on the ground to ``F`` minus the shortest static flight
-time, under a small expansion cap. No conflict-free arrival is earlier than ``F``, so a
-conflict-free path from that take-off arriving before the delivery's next blocked period is
-kept; it is at most that clear window's length later than the earliest conflict-free one. Any
-other outcome falls back to the full search from ``t_init``. Without it, the search must
+time, under a small expansion cap, then likewise for the next two clear windows. A
+conflict-free path arriving before its window closes is kept: no conflict-free arrival is
+earlier than ``F``, so one kept from the first window is at most that window's length later
+than the earliest (from a later window there is no such bound). Any other outcome falls back
+to the full search from ``t_init``. Without it, the search must
 expand every conflict-free state that could reach the delivery before ``F`` (hundreds of
 thousands for a delivery next to a busy hub) before it finds a path that waits them out.
 """
@@ -127,7 +128,12 @@ def plan_roundtrip(
         )
         out = None
         if options.window_takeoff and soft is not None and legs == 0:
-            out, spent = _window_takeoff(space, request, h_out, out_options, leg_planner, soft, row)
+            # the blocks are the same for every take-off: computed once for all the tries
+            blocks = goal_blocks(soft, vs, request, row)
+            request = replace(request, goal_blocks=blocks)
+            out, spent = _window_takeoff(
+                space, request, blocks, h_out, out_options, leg_planner, soft, row
+            )
             expanded += spent
         if out is None:
             out = leg_planner(space, request, out_options, soft, row)
@@ -179,15 +185,16 @@ WINDOW_TRIES = 3
 def _window_takeoff(
     space: SearchSpace,
     request: LegRequest,
+    blocks: NDArray[np.float64],
     flight: float,
     options: SearchOptions,
     leg_planner: LegPlanner,
     soft: SoftStore,
     row: int,
 ) -> tuple[LegResult | None, int]:
-    """The outbound leg taken off for one of the delivery's first clear windows, or ``None``
-    (not tried: the earliest arrival is not blocked; or none kept), and the expansions."""
-    blocks = goal_blocks(soft, space.voxel_size, request, row)
+    """The outbound leg taken off for one of the delivery's first clear windows (``blocks``:
+    its blocked arrivals), or ``None`` (not tried: the earliest arrival is not blocked; or
+    none kept), and the expansions."""
     earliest = request.depart + flight
     opens = first_clear(blocks, earliest)
     if opens <= earliest:

@@ -177,8 +177,8 @@ def plan_leg_kernel(
     """
     index = traffic_index(soft) if isinstance(soft, SoftObstacles) else soft
     table = options.landmarks
-    blocks = None
-    if index is not None and index.n_seg > index.n_dead:
+    blocks = request.goal_blocks
+    if blocks is None and index is not None and index.n_seg > index.n_dead:
         blocks = goal_blocks(index, space.voxel_size, request, self_row)
     outcome = compiled_search(space).plan(
         request.start,

@@ -297,7 +297,9 @@ def plan_leg_reference(
     sfi = space.intervals
     keep, policy = options.pruning.keep, options.pruning.policy
     traffic = _Traffic(soft, self_row, request.radius, vs)
-    blocks = traffic.goal_blocks(request)
+    blocks = request.goal_blocks
+    if blocks is None:
+        blocks = traffic.goal_blocks(request)
 
     def intervals(c: Cell) -> list[tuple[float, float]]:
         if c in exempt:

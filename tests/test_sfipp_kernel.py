@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import Counter
@@ -584,7 +585,8 @@ def test_traffic_capacity_growth_and_stamp_wrap_give_the_same_result() -> None:
         soft: SoftObstacles | None,
         row: int,
     ) -> LegResult:
-        requests.append((request, row))
+        # replayed below against the final traffic: without blocks made for the traffic of now
+        requests.append((dataclasses.replace(request, goal_blocks=None), row))
         return plan_leg_reference(space, request, options, soft, row)
 
     for row in range(len(s.fleet)):
