@@ -72,8 +72,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp.goal_windows import approach_distance, blocked_arrivals, first_clear
-from dtapp.kernels.conflicts import Segments
+from dtapp.goal_windows import first_clear, goal_blocks
 from dtapp.kernels.occupancy import (
     PLAN_MARGIN,
     SoftObstacles,
@@ -250,22 +249,10 @@ class _Traffic:
 
     def goal_blocks(self, request: LegRequest) -> NDArray[np.float64]:
         """Arrival times at the goal from which no conflict-free approach and hover of the
-        handover is possible (:func:`dtapp.goal_windows.blocked_arrivals`)."""
+        handover is possible (:func:`dtapp.goal_windows.goal_blocks`)."""
         if self.soft is None:
             return np.zeros((0, 2), np.float64)
-        s = self.soft
-        segments = Segments(s.uav, s.t0, s.t1, s.p0, s.p1)
-        return blocked_arrivals(
-            segments,
-            s.radius,
-            s.safety_buffer,
-            self.radius,
-            self.self_row,
-            np.asarray(self._point(request.goal), np.float64),
-            request.goal_wait,
-            request.speed,
-            approach_distance(request, self.vs),
-        )
+        return goal_blocks(self.soft, self.vs, request, self.self_row)
 
     def goal_wait(self, goal: Cell, t: float, wait: float) -> set[int]:
         """UAVs met while hovering at ``goal`` on ``[t, t + wait]``."""

@@ -9,23 +9,14 @@ import numpy as np
 import pytest
 
 from dtapp import parse_scenario, validate
-from dtapp.config import PlanConfig
 from dtapp.handover_clashes import _Flights, handover_clashes
 from dtapp.kernels.distance_field import distance_field
 from dtapp.landmarks import hub_landmarks
-from dtapp.model import Scenario, Solution
+from dtapp.model import Scenario
 from dtapp.roundtrip import search_space
 from dtapp.solver import plan, priority_order
 from tests import builders as b
-
-REF = PlanConfig(planner="sfipp-st-reference", max_traffic_wait=40.0, time_limit=20.0)
-
-
-def solve(s: Scenario, **changes: Any) -> Solution:
-    solution = plan(s, dataclasses.replace(REF, **changes))
-    report = validate(s, solution)
-    assert report.valid, report.violations
-    return solution
+from tests.test_solver import REF, solve
 
 
 def clashes(s: Scenario, landmarks: bool = False) -> list[tuple[str, str]]:
