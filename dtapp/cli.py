@@ -120,6 +120,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="when an LNS repair is kept (default fewer-pairs)",
     )
     plan.add_argument(
+        "--priority",
+        choices=["deadline", "t-init"],
+        default=PlanConfig.priority,
+        help="planning order: earliest deadline first (default) or by start time (the paper)",
+    )
+    plan.add_argument(
         "--window-takeoff",
         choices=["on", "off"],
         default="on",
@@ -335,6 +341,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             neighbourhood_size=args.neighbourhood_size,
             acceptance=args.acceptance,
             handover_clashes=args.handover_clashes,
+            priority=args.priority,
             repair_expansions=args.repair_expansions,
             window_takeoff=args.window_takeoff == "on",
             time_limit=args.time_limit,

@@ -28,6 +28,11 @@ class PlanConfig:
     landmarks: Literal["auto", "off"] = "auto"
     """Hub distance fields as ALT landmarks (:mod:`dtapp.landmarks`): ``auto`` uses them
     when the scenario has at most 7 distinct hubs (a city's depots), ``off`` never."""
+    priority: Literal["deadline", "t-init"] = "deadline"
+    """Order of the initial plan (and of each repair with ``repair_order="priority"``):
+    ``deadline`` (earliest deadline first; UAVs without one after those with one, by
+    ``t_init``) or ``t-init`` (the paper's urgency, the start time). Ties in a seeded random
+    order."""
     neighbourhood: str = "collision-graph"
     """LNS neighbourhood heuristic (``collision-graph``, ``random``, ``conflict-site``)."""
     neighbourhood_size: int = 10

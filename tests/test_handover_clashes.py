@@ -84,16 +84,17 @@ def test_no_clash_without_a_deadline_a_handover_or_a_conflict(change: dict[str, 
 
 
 def test_a_uav_that_yields_settles_its_other_clashes() -> None:
-    # B clashes with A and with C; A and C do not clash: B yields to A, and C then stays
+    # B clashes with A and with C; A and C do not clash: B yields to C (the earliest
+    # deadline), and A then stays
     a = b.uav("A", hub=(1, 5, 1), delivery=(6, 5, 1), t_init=1.0, wait=3.0, deadline=6.1)
     bb = b.uav("B", hub=(11, 5, 1), delivery=(7, 5, 1), t_init=1.5, wait=3.0, deadline=5.6)
     c = b.uav("C", hub=(11, 4, 1), delivery=(8, 5, 1), t_init=2.0, wait=3.0, deadline=5.5)
     data = b.scenario([a, bb, c], shape=(13, 11, 3), safety_buffer=0.5)
     s = parse_scenario(data)
-    assert clashes(s) == [("A", "B")]
-    assert clashes(s, landmarks=True) == [("A", "B")]
-    alone = parse_scenario({**data, "uavs": [bb, c]})
-    assert clashes(alone) == [("B", "C")]
+    assert clashes(s) == [("C", "B")]
+    assert clashes(s, landmarks=True) == [("C", "B")]
+    alone = parse_scenario({**data, "uavs": [a, bb]})
+    assert clashes(alone) == [("B", "A")]
     solution = solve(s)
     assert solution.status == "partial" and solution.rejected == ("B",)
 

@@ -184,6 +184,47 @@ def test_equal_start_times_are_shuffled_by_the_seed() -> None:
     assert priority_order(s, 4) == priority_order(s, 4)
 
 
+def test_priority_is_earliest_deadline_first_unless_asked_for_start_times() -> None:
+    uavs = [
+        b.uav("none", t_init=0.5),
+        b.uav("late", t_init=5.0, deadline=30.0),
+        b.uav("early", t_init=3.0, deadline=30.0),
+        b.uav("tight", t_init=9.0, deadline=20.0),
+    ]
+    s = parse_scenario(b.scenario(uavs))
+    ids = s.fleet.ids
+    assert [ids[r] for r in priority_order(s, 0)] == ["tight", "early", "late", "none"]
+    assert [ids[r] for r in priority_order(s, 0, "t-init")] == ["none", "early", "late", "tight"]
+
+
+def handover_neighbours() -> Scenario:
+    """Two deliveries 1 m apart (conflict distance 1.3 m), reached at about the same time:
+    ``slow`` (t_init 1) could wait 30 s, ``tight`` (t_init 2) has no second to spare."""
+    slow = b.uav("slow", hub=(0, 2, 0), delivery=(6, 2, 0), t_init=1.0, wait=5.0, deadline=40.0)
+    tight = b.uav("tight", hub=(11, 2, 0), delivery=(7, 2, 0), t_init=2.0, wait=5.0, deadline=6.2)
+    return parse_scenario(b.scenario([slow, tight], shape=(12, 5, 1), safety_buffer=0.3))
+
+
+@pytest.mark.parametrize("planner", ["sfipp-st", "sfipp-st-reference"])
+def test_deadline_order_lets_the_tight_uav_go_first(planner: str) -> None:
+    s = handover_neighbours()
+    by_start = plan(
+        s, dataclasses.replace(REF, planner=planner, priority="t-init", max_iterations=0)
+    )
+    assert validate(s, by_start).rules_broken() == {"separation"}
+    assert by_start.status == "failed" and by_start.stats["conflicts"] == 1
+    solution = solve(s, planner=planner, max_iterations=0)
+    assert solution.status == "solved" and solution.stats["iterations"] == 0
+    at_delivery = {}
+    for p in solution.paths:
+        row = s.fleet.ids.index(p.uav)
+        here = np.flatnonzero((p.cells == s.fleet.delivery[row]).all(axis=1))
+        at_delivery[p.uav] = (float(p.times[here[0]]), float(p.times[here[-1]]))
+    # tight flies straight in (4 s); slow waits until tight's handover is over
+    assert at_delivery["tight"][0] == pytest.approx(6.0)
+    assert at_delivery["slow"][0] > at_delivery["tight"][1]
+
+
 def test_time_limit_bounds_the_initial_plan_too() -> None:
     s = parse_scenario(b.scenario([b.uav("a"), b.uav("c", hub=(1, 3, 0), delivery=(5, 3, 0))]))
     solution = plan(s, dataclasses.replace(REF, time_limit=1e-9))
