@@ -29,6 +29,10 @@ class RepairState:
         default_factory=dict
     )
     """Per conflicting pair ``(a, b)``, ``a < b``: first conflict time and position of ``a``."""
+    blockers: Callable[[int], list[int]] = field(default=lambda row: [])
+    """``row ->`` the rows whose current paths conflict with ``row``'s free flight (its
+    roundtrip planned as if it flew alone), earliest conflict first: the UAVs in the way of
+    its best path. Computed on demand by the solver (a search per UAV, cached)."""
 
     def conflicting(self) -> list[int]:
         """Rows with at least one conflict, ascending."""

@@ -1,9 +1,10 @@
 """DTAPP-IICR (the paper's Sec. 4.4, Algorithm 3) and the PP baseline.
 
-**Initial plan**: UAVs in order of ``t_init`` (equal start times shuffled with the seed), each
-planned with SFIPP-ST against the paths planned so far as soft obstacles. A UAV that no path
-serves within its deadline and endurance, whatever the others do (the leg search fails on
-hard constraints alone: other UAVs are never hard for it), is rejected with the reason.
+**Initial plan**: UAVs in priority order (:func:`priority_order`: earliest deadline first, or
+the paper's ``t_init``), each planned with SFIPP-ST against the paths planned so far as soft
+obstacles. A UAV that no path serves within its deadline and endurance, whatever the others
+do (the leg search fails on hard constraints alone: other UAVs are never hard for it), is
+rejected with the reason.
 
 **Repair** (LNS, Sec. 4.5): while conflicting pairs remain and time and the iteration cap
 allow, a neighbourhood heuristic picks UAVs; their paths leave the soft-obstacle store; they
@@ -21,10 +22,11 @@ conflict-free path is found whenever one exists within the limits).
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 
@@ -120,11 +122,25 @@ class _Run:
         return result.path
 
 
-def priority_order(scenario: Scenario, seed: int) -> list[int]:
-    """Rows by ``t_init``; equal start times in a seeded random order (Alg. 3, lines 1-3)."""
+def priority_order(
+    scenario: Scenario, seed: int, by: Literal["deadline", "t-init"] = PlanConfig.priority
+) -> list[int]:
+    """The planning order (Alg. 3, lines 1-3): by ``t_init`` (the paper's urgency) or, by
+    default, earliest deadline first with ``t_init`` breaking ties (no deadline sorts last);
+    the remaining ties in a seeded random order.
+
+    Why deadlines: a UAV planned early keeps its shortest flight, one planned late waits for
+    the traffic; with deadlines of a few seconds' slack (short missions), the late one often
+    cannot wait, and its conflict is left to the repair. Planning the tight deadlines first
+    leaves the waiting to UAVs that can afford it (MCS-1000: 13-17 conflicting pairs after
+    the initial plan instead of 46-60; see ``benchmarks/results/solver.md``)."""
+    fleet = scenario.fleet
     rng = np.random.default_rng(seed)
-    tie = rng.permutation(len(scenario.fleet))
-    return [int(r) for r in np.lexsort((tie, scenario.fleet.t_init))]
+    tie = rng.permutation(len(fleet))
+    if by == "t-init":
+        return [int(r) for r in np.lexsort((tie, fleet.t_init))]
+    deadline = np.where(np.isnan(fleet.deadline), np.inf, fleet.deadline)
+    return [int(r) for r in np.lexsort((tie, fleet.t_init, deadline))]
 
 
 def _start(scenario: Scenario, config: PlanConfig, parts: Parts) -> _Run:
@@ -175,6 +191,37 @@ def _all_pairs(run: _Run) -> ConflictPairs:
     return _pairs(run.scenario, run.paths, sorted(run.paths))
 
 
+class _FreeFlights:
+    """Each UAV's roundtrip planned as if it flew alone, planned once when first asked for;
+    the UAVs in its way are those whose current paths conflict with it."""
+
+    def __init__(self, run: _Run) -> None:
+        self._run = run
+        self._paths: dict[int, UavPath | None] = {}
+
+    def path(self, row: int) -> UavPath | None:
+        if row not in self._paths:
+            run = self._run
+            options = replace(run.options, max_expansions=FIRST_EXPANSION_CAP)
+            result = plan_roundtrip(run.scenario, run.space, row, options, run.leg_planner)
+            run.expanded += result.expanded
+            self._paths[row] = result.path
+        return self._paths[row]
+
+    def blockers(self, index: ConflictIndex, row: int) -> list[int]:
+        path = self.path(row)
+        if path is None:
+            return []
+        scenario = self._run.scenario
+        hits = index.query(
+            path_segments(path, row, scenario.grid.voxel_size),
+            float(scenario.fleet.radius[row]),
+            exclude=row,
+        )
+        by_time = np.argsort(hits.time, kind="stable")
+        return list(dict.fromkeys(int(r) for r in hits.b[by_time]))
+
+
 def _graph(
     pairs: ConflictPairs,
 ) -> tuple[dict[int, set[int]], dict[tuple[int, int], tuple[float, np.ndarray]]]:
@@ -200,7 +247,7 @@ def solve_iicr(
     progress = progress or _Silent()
     run = _start(scenario, config, parts)
     neighbourhood = parts["neighbourhood"].create(config.neighbourhood)
-    order = priority_order(scenario, config.seed)
+    order = priority_order(scenario, config.seed, config.priority)
     _reject_clashes(run, order)
     history: list[int] = []
     iterations = 0
@@ -221,11 +268,14 @@ def solve_iicr(
         best = (len(pairs), dict(run.paths))
         graph, first = _graph(pairs)
         index = _index(run)
+        free = _FreeFlights(run)
         while len(pairs) and run.elapsed() < config.time_limit:
             if config.max_iterations is not None and iterations >= config.max_iterations:
                 break
             iterations += 1
-            state = RepairState(scenario, run.paths, graph, first)
+            state = RepairState(
+                scenario, run.paths, graph, first, blockers=functools.partial(free.blockers, index)
+            )
             chosen = neighbourhood(state, config.neighbourhood_size, run.rng)
             new_pairs, accepted = _repair(run, index, pairs, chosen, order)
             if accepted:
@@ -356,7 +406,7 @@ def solve_pp(
     parts = parts or default_parts()
     progress = progress or _Silent()
     run = _start(scenario, config, parts)
-    order = priority_order(scenario, config.seed)
+    order = priority_order(scenario, config.seed, config.priority)
     _reject_clashes(run, order)
     interrupted = False
     try:

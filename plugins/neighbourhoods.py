@@ -8,6 +8,16 @@
 - ``random``: one conflicting UAV and ``N - 1`` others, uniformly.
 - ``conflict-site``: the UAVs nearest the first conflict of a random conflicting pair, at
   its time (congestion at hubs and deliveries is where conflicts cluster).
+- ``adaptive``: each iteration one of ``collision-graph``, ``blockers`` and ``conflict-site``,
+  drawn with probability proportional to its weight; after the iteration, the weight of the
+  one drawn moves towards the number of conflicting pairs its repair removed (MAPF-LNS2's
+  adaptive LNS, the paper's suggested future work, Sec. 6).
+- ``blockers``: a conflicting UAV, the UAVs it conflicts with, and the UAVs in the way of its
+  free flight (its roundtrip planned as if alone), then of theirs, up to ``N``. A UAV whose
+  deadline leaves no room for waiting is served only if what blocks its best path moves;
+  the collision graph does not see those UAVs (they conflict with nobody), and random walks
+  find them by chance only (after MAPF-LNS's agent-based neighbourhood, which random-walks
+  along the agent's shortest path for the same purpose).
 """
 
 from __future__ import annotations
@@ -104,6 +114,44 @@ def conflict_site(state: RepairState, size: int, rng: np.random.Generator) -> li
     return sorted(chosen)
 
 
+def blockers(state: RepairState, size: int, rng: np.random.Generator) -> list[int]:
+    seed = int(rng.choice(state.conflicting()))
+    chosen = [seed, *sorted(state.graph[seed])][:size]
+    for row in list(chosen):
+        for other in state.blockers(row):
+            if len(chosen) >= size:
+                return sorted(chosen)
+            if other not in chosen:
+                chosen.append(other)
+    return sorted(chosen)
+
+
+ADAPTIVE_ARMS = ("collision-graph", "blockers", "conflict-site")
+REACTION = 0.1
+"""How far an arm's weight moves towards its last reward (MAPF-LNS2's reaction factor)."""
+MIN_WEIGHT = 0.05
+"""No arm's weight falls below this, so that each is still drawn now and then."""
+
+
+class Adaptive:
+    """The ``adaptive`` heuristic's state over one run (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self.weights = np.ones(len(ADAPTIVE_ARMS))
+        self._last: tuple[int, int] | None = None  # (arm, conflicting pairs before it)
+
+    def __call__(self, state: RepairState, size: int, rng: np.random.Generator) -> list[int]:
+        pairs = len(state.first_conflict)
+        if self._last is not None:
+            arm, before = self._last
+            reward = max(0, before - pairs)
+            w = (1.0 - REACTION) * self.weights[arm] + REACTION * reward
+            self.weights[arm] = max(MIN_WEIGHT, w)
+        arm = int(rng.choice(len(ADAPTIVE_ARMS), p=self.weights / self.weights.sum()))
+        self._last = (arm, pairs)
+        return _ARMS[ADAPTIVE_ARMS[arm]](state, size, rng)
+
+
 def _factory(fn: Neighbourhood) -> Callable[[], Neighbourhood]:
     return lambda: fn
 
@@ -121,6 +169,22 @@ def dtapp_register_neighbourhoods(registry: Registry) -> None:
     registry.add(
         "conflict-site", _factory(conflict_site), "the UAVs nearest a conflict, at its time"
     )
+    registry.add(
+        "adaptive",
+        Adaptive,
+        "MAPF-LNS2's adaptive choice among collision-graph, blockers and conflict-site",
+    )
+    registry.add(
+        "blockers",
+        _factory(blockers),
+        "a conflicting UAV, its partners and the UAVs in the way of their free flights",
+    )
 
 
-__all__ = ["collision_graph", "conflict_site", "random_neighbourhood"]
+_ARMS: dict[str, Neighbourhood] = {
+    "collision-graph": collision_graph,
+    "blockers": blockers,
+    "conflict-site": conflict_site,
+}
+
+__all__ = ["Adaptive", "blockers", "collision_graph", "conflict_site", "random_neighbourhood"]

@@ -1,0 +1,122 @@
+"""The LNS neighbourhood heuristics (the paper's Sec. 4.5 and ours): what each picks, and that
+the repair each steers ends in a valid plan."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+
+from dtapp import parse_scenario, validate
+from dtapp.config import PlanConfig
+from dtapp.model import Scenario
+from dtapp.plugin_manager import collect_parts, get_plugin_manager
+from dtapp.plugins import neighbourhoods as nb
+from dtapp.repair import RepairState
+from dtapp.solver import solve_iicr
+from tests import builders as b
+
+REF = PlanConfig(planner="sfipp-st-reference", max_traffic_wait=40.0, time_limit=20.0)
+BUILTIN = ["collision-graph", "random", "conflict-site", "blockers", "adaptive"]
+
+
+def crossing_in_the_way() -> Scenario:
+    """``X`` crosses ``A``'s straight line just as ``A`` would pass and is planned first (the
+    earlier deadline), so ``A`` waits and arrives late; ``B``'s delivery is 1 m from ``A``'s
+    (conflict distance 1.3 m), its handover cannot end before ``A`` arrives, and its
+    deadline is met after ``A``'s only if ``A`` flies straight and leaves on time. ``X``
+    conflicts with nobody: only replanning it after ``A`` lets ``B`` in."""
+    x = b.uav("X", hub=(4, 0, 0), delivery=(4, 8, 0), t_init=1.0, wait=1.0, deadline=11.0)
+    a = b.uav("A", hub=(0, 4, 0), delivery=(8, 4, 0), t_init=1.0, wait=3.0, deadline=12.0)
+    c = b.uav("B", hub=(13, 4, 0), delivery=(9, 4, 0), t_init=5.5, wait=3.0, deadline=12.8)
+    return parse_scenario(b.scenario([x, a, c], shape=(14, 9, 1), safety_buffer=0.3))
+
+
+def spied(name: str, calls: list[tuple[RepairState, list[int]]]) -> Any:
+    """Default parts with ``spy-NAME``: the built-in ``name``, recording each choice."""
+    parts = collect_parts(get_plugin_manager(autoload=False))
+    inner = parts["neighbourhood"].create(name)
+
+    def spy(state: RepairState, size: int, rng: np.random.Generator) -> list[int]:
+        chosen = inner(state, size, rng)
+        calls.append((state, chosen))
+        return chosen
+
+    parts["neighbourhood"].add(f"spy-{name}", lambda: spy, "records the built-in's choices")
+    return parts
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+def test_each_heuristic_picks_planned_uavs_round_a_conflict(name: str) -> None:
+    s = crossing_in_the_way()
+    calls: list[tuple[RepairState, list[int]]] = []
+    config = dataclasses.replace(REF, neighbourhood=f"spy-{name}", max_iterations=40, seed=3)
+    solution = solve_iicr(s, config, spied(name, calls))
+    assert solution.stats["conflicts_initial"] >= 1 and calls
+    for state, chosen in calls:
+        assert chosen and len(chosen) == len(set(chosen)) <= config.neighbourhood_size
+        assert set(chosen) <= set(state.paths)
+        assert set(chosen) & set(state.conflicting())
+    report = validate(s, solution)
+    assert report.valid == (solution.status == "solved"), report.violations
+    if solution.status != "solved":
+        assert report.rules_broken() == {"separation"}
+
+
+def test_blockers_are_the_uavs_in_the_way_of_the_free_flight() -> None:
+    s = crossing_in_the_way()
+    x, a, c = (s.fleet.ids.index(u) for u in "XAB")
+    calls: list[tuple[RepairState, list[int]]] = []
+    config = dataclasses.replace(REF, neighbourhood="spy-blockers", max_iterations=20, seed=1)
+    solution = solve_iicr(s, config, spied("blockers", calls))
+    state = calls[0][0]
+    assert state.graph[a] == {c}  # X conflicts with nobody...
+    assert state.blockers(a) == [x, c]  # ...but it is in A's way (first), and so is B
+    assert all(x in chosen for _, chosen in calls)
+    assert solution.status == "solved" and validate(s, solution).valid
+
+
+def test_blockers_heuristic_takes_the_seed_its_partners_then_the_blockers() -> None:
+    s = crossing_in_the_way()
+    graph = {0: {1}, 1: {0}}
+    found = {0: [5, 1, 6], 1: [7, 0]}
+    state = RepairState(s, {}, graph, blockers=found.__getitem__)
+    picks = {tuple(nb.blockers(state, 4, np.random.default_rng(k))) for k in range(12)}
+    assert picks == {(0, 1, 5, 6), (0, 1, 5, 7)}
+    assert {tuple(nb.blockers(state, 2, np.random.default_rng(k))) for k in range(12)} == {(0, 1)}
+
+
+def test_adaptive_moves_the_drawn_arms_weight_towards_its_reward(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    s = crossing_in_the_way()
+    heuristic = nb.Adaptive()
+    rng = np.random.default_rng(0)
+    conflict = (0.0, np.zeros(3))
+    drawn: list[int] = []
+
+    def state(pairs: int) -> RepairState:
+        first = {(k, k + 1): conflict for k in range(pairs)}
+        graph = {k: {k + 1} for k in range(pairs + 1)}
+        return RepairState(s, {}, graph, first)
+
+    def arm() -> int:
+        assert heuristic._last is not None
+        return heuristic._last[0]
+
+    monkeypatch.setattr(nb, "_ARMS", {name: lambda st, n, g: [0] for name in nb.ADAPTIVE_ARMS})
+    heuristic(state(10), 5, rng)
+    first = arm()
+    heuristic(state(6), 5, rng)  # the first arm removed 4 pairs
+    assert heuristic.weights[first] == pytest.approx(0.9 + 0.1 * 4)
+    second = arm()
+    before = heuristic.weights[second]
+    heuristic(state(6), 5, rng)  # nothing removed
+    assert heuristic.weights[second] == pytest.approx(max(nb.MIN_WEIGHT, 0.9 * before))
+    for _ in range(300):
+        heuristic(state(6), 5, rng)
+        drawn.append(arm())
+    assert heuristic.weights.min() == pytest.approx(nb.MIN_WEIGHT)
+    assert set(drawn) == set(range(len(nb.ADAPTIVE_ARMS)))  # none is ever shut out
