@@ -121,16 +121,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plan.add_argument(
         "--priority",
-        choices=["deadline", "t-init"],
+        choices=["auto", "deadline", "t-init"],
         default=PlanConfig.priority,
-        help="planning order: earliest deadline first (default) or by start time (the paper)",
+        help="planning order: earliest deadline first, by start time (the paper), or auto "
+        "(default: by start time where hubs are shared, else by deadline)",
     )
     plan.add_argument(
         "--window-takeoff",
         choices=["on", "off"],
         default="on",
         help="delay a take-off to the delivery's first clear window when traffic there "
-        "blocks the earliest arrival (default on; off: the paper)",
+        "blocks the earliest arrival, or to the hub's next clear window when it would take "
+        "off into traffic (default on; off: the paper)",
     )
     plan.add_argument(
         "--handover-clashes",

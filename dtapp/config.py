@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 Acceptance = Literal["fewer-pairs", "all-planned", "conflict-free"]
+Priority = Literal["auto", "deadline", "t-init"]
 
 
 @dataclass(frozen=True)
@@ -28,11 +29,13 @@ class PlanConfig:
     landmarks: Literal["auto", "off"] = "auto"
     """Hub distance fields as ALT landmarks (:mod:`dtapp.landmarks`): ``auto`` uses them
     when the scenario has at most 7 distinct hubs (a city's depots), ``off`` never."""
-    priority: Literal["deadline", "t-init"] = "deadline"
+    priority: Priority = "auto"
     """Order of the initial plan (and of each repair with ``repair_order="priority"``):
     ``deadline`` (earliest deadline first; UAVs without one after those with one, by
-    ``t_init``) or ``t-init`` (the paper's urgency, the start time). Ties in a seeded random
-    order."""
+    ``t_init``), ``t-init`` (the paper's urgency, the start time) or ``auto`` (default:
+    ``t-init`` where hubs are shared, by at least ``SHARED_HUB_LOAD`` UAVs per hub on
+    average, else ``deadline``; see :func:`dtapp.solver.priority_order`). Ties in a seeded
+    random order."""
     neighbourhood: str = "collision-graph"
     """LNS neighbourhood heuristic (``collision-graph``, ``random``, ``conflict-site``)."""
     neighbourhood_size: int = 10
@@ -48,7 +51,8 @@ class PlanConfig:
     the priority order (the paper)."""
     window_takeoff: bool = True
     """Delay the take-off of an outbound leg whose delivery is busy to the delivery's first
-    clear window (:mod:`dtapp.roundtrip`); ``False``: the paper's take-off."""
+    clear window, and one that takes off into traffic to the hub's next clear window
+    (:mod:`dtapp.roundtrip`); ``False``: the paper's take-off."""
     repair_expansions: int = 0
     """Expansions a replanned UAV's search may take in a repair before the UAV keeps its
     old path (0: no cap)."""

@@ -19,6 +19,14 @@ than the earliest (from a later window there is no such bound). Any other outcom
 to the full search from ``t_init``. Without it, the search must
 expand every conflict-free state that could reach the delivery before ``F`` (hundreds of
 thousands for a delivery next to a busy hub) before it finds a path that waits them out.
+
+The same option covers the hub: when the best outbound path found still has conflicts and
+takes off while someone is near the hub, the leg is tried again taken off in each of the
+hub's next clear windows that is long enough to fly clear (up to :data:`HUB_TRIES`, under
+the same cap); the first conflict-free one is kept. The leg search's own ground take-offs
+are the first few instants traffic leaves the hub within its traffic-wait horizon; at a
+saturated depot every one of them can be followed by another take-off or landing before
+the UAV is clear.
 """
 
 from __future__ import annotations
@@ -138,6 +146,12 @@ def plan_roundtrip(
         if out is None:
             out = leg_planner(space, request, out_options, soft, row)
             expanded += out.expanded
+            if options.window_takeoff and soft is not None and out.found and out.conflicts:
+                retry, spent = _hub_takeoff(
+                    space, request, out, h_out, out_options, leg_planner, soft, row
+                )
+                expanded += spent
+                out = retry or out
         legs += 1
         if out.status == "budget":
             return RoundtripResult(None, _reason(out, "outbound"), expanded, legs, stopped=True)
@@ -213,6 +227,53 @@ def _window_takeoff(
         if not len(later):
             break
         opens = float(later[0, 1])
+    return None, spent
+
+
+HUB_TRIES = 6
+"""Clear windows of the hub tried, in order, after a take-off into traffic."""
+
+
+def _hub_takeoff(
+    space: SearchSpace,
+    request: LegRequest,
+    best: LegResult,
+    flight: float,
+    options: SearchOptions,
+    leg_planner: LegPlanner,
+    soft: SoftStore,
+    row: int,
+) -> tuple[LegResult | None, int]:
+    """The outbound leg taken off in one of the hub's next clear windows, when the best path
+    found (``best``, with conflicts) takes off while someone is near the hub; ``None`` when
+    not tried or none conflict-free; and the expansions.
+
+    The leg search offers a take-off at the first few instants nearby traffic leaves the hub
+    within its traffic-wait horizon; at a saturated depot those can all be followed by
+    someone's take-off or landing before the UAV is clear. The hub's clear windows (the
+    instants nobody is near it, :func:`dtapp.goal_windows.blocked_arrivals` with no wait and
+    no approach) that are long enough for the UAV to fly clear are tried instead, each
+    under the window take-off's expansion cap."""
+    vs = space.voxel_size
+    blocks = goal_blocks(soft, vs, replace(request, goal=request.start, goal_wait=0.0), row)
+    takeoff = float(best.times[0])
+    others = float(soft.radius.min()) if len(soft.radius) else 0.0
+    clear = (request.radius + others + soft.safety_buffer) / request.speed
+    if not np.any((blocks[:, 0] < takeoff + clear) & (blocks[:, 1] > takeoff)):
+        return None, 0  # its conflicts are elsewhere
+    capped = replace(options, max_expansions=min(options.max_expansions, WINDOW_EXPANSIONS))
+    closes = np.append(blocks[1:, 0], math.inf)
+    spent = tries = 0
+    for opens, shut in zip(blocks[:, 1].tolist(), closes.tolist(), strict=True):
+        if opens <= takeoff or shut - opens < clear:
+            continue
+        if opens + flight > request.latest_arrival or tries == HUB_TRIES:
+            break
+        tries += 1
+        leg = leg_planner(space, replace(request, depart=opens), capped, soft, row)
+        spent += leg.expanded
+        if leg.found and leg.conflicts == 0:
+            return leg, spent
     return None, spent
 
 

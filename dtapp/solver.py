@@ -1,10 +1,10 @@
 """DTAPP-IICR (the paper's Sec. 4.4, Algorithm 3) and the PP baseline.
 
-**Initial plan**: UAVs in priority order (:func:`priority_order`: earliest deadline first, or
-the paper's ``t_init``), each planned with SFIPP-ST against the paths planned so far as soft
-obstacles. A UAV that no path serves within its deadline and endurance, whatever the others
-do (the leg search fails on hard constraints alone: other UAVs are never hard for it), is
-rejected with the reason.
+**Initial plan**: UAVs in priority order (:func:`priority_order`: the paper's ``t_init``, or
+earliest deadline first where the UAVs do not share hubs), each planned with SFIPP-ST
+against the paths planned so far as soft obstacles. A UAV that no path serves within its
+deadline and endurance, whatever the others do (the leg search fails on hard constraints
+alone: other UAVs are never hard for it), is rejected with the reason.
 
 **Repair** (LNS, Sec. 4.5): while conflicting pairs remain and time and the iteration cap
 allow, a neighbourhood heuristic picks UAVs; their paths leave the soft-obstacle store; they
@@ -26,11 +26,11 @@ import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Literal, Protocol
+from typing import Protocol
 
 import numpy as np
 
-from dtapp.config import PlanConfig
+from dtapp.config import PlanConfig, Priority
 from dtapp.handover_clashes import handover_clashes
 from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, Segments, find_conflicts
 from dtapp.kernels.traffic import TrafficIndex
@@ -122,21 +122,33 @@ class _Run:
         return result.path
 
 
-def priority_order(
-    scenario: Scenario, seed: int, by: Literal["deadline", "t-init"] = PlanConfig.priority
-) -> list[int]:
-    """The planning order (Alg. 3, lines 1-3): by ``t_init`` (the paper's urgency) or, by
-    default, earliest deadline first with ``t_init`` breaking ties (no deadline sorts last);
-    the remaining ties in a seeded random order.
+SHARED_HUB_LOAD = 10
+"""UAVs per distinct hub, on average, from which ``priority="auto"`` orders by ``t_init``."""
 
-    Why deadlines: a UAV planned early keeps its shortest flight, one planned late waits for
-    the traffic; with deadlines of a few seconds' slack (short missions), the late one often
-    cannot wait, and its conflict is left to the repair. Planning the tight deadlines first
-    leaves the waiting to UAVs that can afford it (MCS-1000: 13-17 conflicting pairs after
-    the initial plan instead of 46-60; see ``benchmarks/results/solver.md``)."""
+
+def priority_order(scenario: Scenario, seed: int, by: Priority = PlanConfig.priority) -> list[int]:
+    """The planning order (Alg. 3, lines 1-3): by ``t_init`` (the paper's urgency) or
+    earliest deadline first with ``t_init`` breaking ties (no deadline sorts last); the
+    remaining ties in a seeded random order. ``auto``: by ``t_init`` where hubs are shared
+    (``SHARED_HUB_LOAD``), else by deadline.
+
+    A UAV planned early keeps its shortest flight; one planned late waits for the traffic
+    where it meets it, which works when the traffic it meets was planned before it and is
+    over by then. Where many UAVs share a hub (a city's depots), they meet at take-off, and
+    the start-time order lets each wait on the ground for those before it. Where each UAV
+    has its own hub (MCS), they meet at the deliveries, and the deadline (``t_init`` plus
+    a multiple of the flight time) orders them much as their handovers are ordered: a
+    short mission's deadline leaves it seconds of slack, and planned after a long mission
+    that started earlier but hands over later, it often cannot wait. MCS-1000: 13-17
+    conflicting pairs after the initial plan by deadline, 46-60 by ``t_init``; city-500
+    (whose deadlines include the wait for every NFZ to close, so say little about
+    urgency): 4 by ``t_init``, 10 by deadline (``benchmarks/results/solver.md``)."""
     fleet = scenario.fleet
     rng = np.random.default_rng(seed)
     tie = rng.permutation(len(fleet))
+    if by == "auto":
+        hubs = len(np.unique(fleet.hub, axis=0)) if len(fleet) else 1
+        by = "t-init" if len(fleet) >= SHARED_HUB_LOAD * hubs else "deadline"
     if by == "t-init":
         return [int(r) for r in np.lexsort((tie, fleet.t_init))]
     deadline = np.where(np.isnan(fleet.deadline), np.inf, fleet.deadline)

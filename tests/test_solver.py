@@ -184,7 +184,7 @@ def test_equal_start_times_are_shuffled_by_the_seed() -> None:
     assert priority_order(s, 4) == priority_order(s, 4)
 
 
-def test_priority_is_earliest_deadline_first_unless_asked_for_start_times() -> None:
+def test_priority_by_deadline_or_start_time_and_auto_by_hub_sharing() -> None:
     uavs = [
         b.uav("none", t_init=0.5),
         b.uav("late", t_init=5.0, deadline=30.0),
@@ -195,6 +195,9 @@ def test_priority_is_earliest_deadline_first_unless_asked_for_start_times() -> N
     ids = s.fleet.ids
     assert [ids[r] for r in priority_order(s, 0)] == ["tight", "early", "late", "none"]
     assert [ids[r] for r in priority_order(s, 0, "t-init")] == ["none", "early", "late", "tight"]
+    assert priority_order(s, 0, "deadline") == priority_order(s, 0)  # auto: 4 UAVs, 1 hub
+    depot = parse_scenario(b.scenario(uavs + [b.uav(f"x{k}", t_init=2.0) for k in range(6)]))
+    assert priority_order(depot, 0) == priority_order(depot, 0, "t-init")  # 10 on one hub
 
 
 def handover_neighbours() -> Scenario:
@@ -299,3 +302,27 @@ def test_a_busy_delivery_delays_the_takeoff_to_its_clear_window(
     assert abs(arrival(u_window) - arrival(u_full)) < 1e-6
     assert arrival(u_window) > 20.0
     assert u_window.times[0] == kept[0]
+
+
+def parked_at_the_hub() -> Scenario:
+    """``p`` hands over for 30 s next to ``u``'s hub (from 7.5 s); ``u`` (t_init 10) can only
+    take off once ``p`` has left, further off than its traffic-wait horizon (5 s) reaches."""
+    p = b.uav("p", hub=(9, 1, 0), delivery=(2, 1, 0), t_init=0.5, wait=30.0)
+    u = b.uav("u", hub=(1, 1, 0), delivery=(1, 8, 0), t_init=10.0, wait=1.0)
+    return parse_scenario(b.scenario([p, u], shape=(10, 10, 1), safety_buffer=0.3))
+
+
+@pytest.mark.parametrize("planner", ["sfipp-st", "sfipp-st-reference"])
+def test_a_takeoff_into_traffic_waits_for_the_hubs_clear_window(planner: str) -> None:
+    s = parked_at_the_hub()
+    short = dict(planner=planner, max_iterations=0, max_traffic_wait=5.0)
+    without = plan(s, dataclasses.replace(REF, **short, window_takeoff=False))
+    assert without.status == "failed" and without.stats["conflicts"] == 1
+    assert validate(s, without).rules_broken() == {"separation"}
+    solution = solve(s, **short)
+    assert solution.status == "solved"
+    parked, waiting = solution.paths
+    leaves = float(parked.times[parked.cells.tolist().index([2, 1, 0]) + 1])  # 37.5 s
+    # p flies off at 1 m/s: 0.3 s later it is 1.3 m (r_p + r_u + buffer) from u's hub
+    assert waiting.uav == "u" and waiting.times[0] == pytest.approx(leaves + 0.3, abs=1e-5)
+    assert solution.stats["takeoff_delay"]["max"] > 25.0
