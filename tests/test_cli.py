@@ -153,16 +153,22 @@ def test_plan_interrupted_writes_the_best_plan(tmp_path: Path) -> None:
     import signal
     import time
 
+    # 40 UAVs on one hub, and a pair whose handovers clash, planned anyway: the repair can
+    # never finish, so the run is still going when it is interrupted
     uavs = [
         b.uav(f"u{k}", hub=(1, 1, 0), delivery=(2 + k % 6, 8, 1 + k % 2), t_init=1.0 + k % 3)
         for k in range(40)
+    ]
+    uavs += [
+        b.uav("c1", hub=(5, 5, 0), delivery=(5, 5, 1), radius=1.0, wait=300.0, deadline=3.0),
+        b.uav("c2", hub=(0, 5, 1), delivery=(5, 5, 2), t_init=2.0, radius=1.0, deadline=30.0),
     ]
     scenario = write(tmp_path / "s.json", b.scenario(uavs, shape=(10, 10, 3), safety_buffer=0.3))
     out = tmp_path / "plan.json"
     env = dict(os.environ, DTAPP_DISABLE_PLUGIN_AUTOLOAD="1")
     proc = subprocess.Popen(
         [sys.executable, "-m", "dtapp.cli", "plan", str(scenario), "-o", str(out),
-         "--planner", "sfipp-st-reference", "--quiet"],
+         "--planner", "sfipp-st-reference", "--handover-clashes", "plan", "--quiet"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     time.sleep(6.0)
