@@ -41,10 +41,12 @@ from numpy.typing import NDArray
 
 from dtapp.goal_windows import first_clear, goal_blocks
 from dtapp.intervals import safe_intervals
+from dtapp.kernels.conflicts import ConflictIndex, Segments
 from dtapp.kernels.occupancy import SoftObstacles
 from dtapp.kernels.traffic import TrafficIndex
 from dtapp.legs import LegRequest, LegResult, SearchOptions, SearchSpace, heuristic_time
 from dtapp.model import Scenario, UavPath
+from dtapp.tolerances import SEPARATION_TOL
 
 SoftStore: TypeAlias = TrafficIndex | SoftObstacles
 """The other UAVs' paths: the compiled index (what the solvers keep) or the NumPy store."""
@@ -255,12 +257,15 @@ def _hub_takeoff(
     no approach) that are long enough for the UAV to fly clear are tried instead, each
     under the window take-off's expansion cap."""
     vs = space.voxel_size
-    blocks = goal_blocks(soft, vs, replace(request, goal=request.start, goal_wait=0.0), row)
     takeoff = float(best.times[0])
-    others = float(soft.radius.min()) if len(soft.radius) else 0.0
-    clear = (request.radius + others + soft.safety_buffer) / request.speed
-    if not np.any((blocks[:, 0] < takeoff + clear) & (blocks[:, 1] > takeoff)):
-        return None, 0  # its conflicts are elsewhere
+    smallest = float(soft.radius.min()) if len(soft.radius) else 0.0
+    clear = (request.radius + smallest + soft.safety_buffer) / request.speed
+    away = (request.radius + float(soft.radius.max(initial=0.0)) + soft.safety_buffer) / (
+        request.speed
+    )
+    if not _meets_traffic_before(best, takeoff + away, soft, row, vs, request.radius):
+        return None, 0  # its conflicts are further on
+    blocks = goal_blocks(soft, vs, replace(request, goal=request.start, goal_wait=0.0), row)
     capped = replace(options, max_expansions=min(options.max_expansions, WINDOW_EXPANSIONS))
     closes = np.append(blocks[1:, 0], math.inf)
     spent = tries = 0
@@ -275,6 +280,39 @@ def _hub_takeoff(
         if leg.found and leg.conflicts == 0:
             return leg, spent
     return None, spent
+
+
+def _meets_traffic_before(
+    leg: LegResult, until: float, soft: SoftStore, row: int, vs: float, radius: float
+) -> bool:
+    """Whether ``leg`` comes too close to another UAV before ``until`` (FORMATS.md rule 5)."""
+    early = leg.times[:-1] < until
+    own = Segments(
+        np.full(int(early.sum()), row, np.int32),
+        leg.times[:-1][early],
+        leg.times[1:][early],
+        leg.cells[:-1][early] * vs,
+        leg.cells[1:][early] * vs,
+    )
+    if isinstance(soft, TrafficIndex):
+        start = leg.cells[0] * vs
+        reach = (
+            radius
+            + soft.max_radius
+            + soft.safety_buffer
+            + float(np.max(np.linalg.norm(own.p1 - start, axis=1), initial=0.0))
+        )
+        others = soft.segments(near=start, reach=reach)
+    else:
+        others = Segments(soft.uav, soft.t0, soft.t1, soft.p0, soft.p1)
+    live = (others.uav != row) & (others.t1 > others.t0)
+    others = Segments(
+        others.uav[live], others.t0[live], others.t1[live], others.p0[live], others.p1[live]
+    )
+    if not len(own) or not len(others):
+        return False
+    index = ConflictIndex(others, soft.radius, soft.safety_buffer, SEPARATION_TOL)
+    return len(index.query(own, radius, exclude=row).a) > 0
 
 
 def _reason(leg: LegResult, which: str) -> str:
