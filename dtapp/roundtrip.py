@@ -20,8 +20,9 @@ to the full search from ``t_init``. Without it, the search must
 expand every conflict-free state that could reach the delivery before ``F`` (hundreds of
 thousands for a delivery next to a busy hub) before it finds a path that waits them out.
 
-The same option covers the hub: when the best outbound path found still has conflicts and
-takes off while someone is near the hub, the leg is tried again taken off in each of the
+The same option covers the hub: when the best outbound path found meets another UAV
+before it can be clear of the hub (within ``(r + max r + buffer) / v`` of its take-off),
+the leg is tried again taken off in each of the
 hub's next clear windows that is long enough to fly clear (up to :data:`HUB_TRIES`, under
 the same cap); the first conflict-free one is kept. The leg search's own ground take-offs
 are the first few instants traffic leaves the hub within its traffic-wait horizon; at a
@@ -247,7 +248,7 @@ def _hub_takeoff(
     row: int,
 ) -> tuple[LegResult | None, int]:
     """The outbound leg taken off in one of the hub's next clear windows, when the best path
-    found (``best``, with conflicts) takes off while someone is near the hub; ``None`` when
+    found (``best``) meets another UAV before it can be clear of the hub; ``None`` when
     not tried or none conflict-free; and the expansions.
 
     The leg search offers a take-off at the first few instants nearby traffic leaves the hub
