@@ -260,10 +260,9 @@ def _hub_takeoff(
     vs = space.voxel_size
     takeoff = float(best.times[0])
     smallest = float(soft.radius.min()) if len(soft.radius) else 0.0
+    largest = float(soft.radius.max()) if len(soft.radius) else 0.0
     clear = (request.radius + smallest + soft.safety_buffer) / request.speed
-    away = (request.radius + float(soft.radius.max(initial=0.0)) + soft.safety_buffer) / (
-        request.speed
-    )
+    away = (request.radius + largest + soft.safety_buffer) / request.speed
     if not _meets_traffic_before(best, takeoff + away, soft, row, vs, request.radius):
         return None, 0  # its conflicts are further on
     blocks = goal_blocks(soft, vs, replace(request, goal=request.start, goal_wait=0.0), row)
@@ -287,7 +286,7 @@ def _meets_traffic_before(
     leg: LegResult, until: float, soft: SoftStore, row: int, vs: float, radius: float
 ) -> bool:
     """Whether ``leg`` comes too close to another UAV before ``until`` (FORMATS.md rule 5)."""
-    early = leg.times[:-1] < until
+    early = (leg.times[:-1] < until) & (leg.times[1:] > leg.times[:-1])
     own = Segments(
         np.full(int(early.sum()), row, np.int32),
         leg.times[:-1][early],
