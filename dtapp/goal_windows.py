@@ -153,13 +153,8 @@ def goal_blocks(
     """:func:`blocked_arrivals` at ``request.goal`` among the paths of ``soft`` (either
     store; from a :class:`TrafficIndex`, only the rows whose paths come near the goal)."""
     point = np.asarray(request.goal, np.float64) * voxel_size
-    if isinstance(soft, TrafficIndex):
-        reach = request.radius + soft.max_radius + soft.safety_buffer + 1.0
-        segments = soft.segments(near=point, reach=reach)
-    else:
-        segments = Segments(soft.uav, soft.t0, soft.t1, soft.p0, soft.p1)
     return blocked_arrivals(
-        segments,
+        nearby_traffic(soft, point, request.radius + 1.0),
         soft.radius,
         soft.safety_buffer,
         request.radius,
@@ -169,6 +164,17 @@ def goal_blocks(
         request.speed,
         approach_distance(request, voxel_size),
     )
+
+
+def nearby_traffic(
+    soft: TrafficIndex | SoftObstacles, point: NDArray[np.float64], reach: float
+) -> Segments:
+    """The segments of ``soft`` that may come within ``reach`` plus any UAV's conflict
+    distance of ``point`` (metres): from a :class:`TrafficIndex`, the rows whose paths'
+    boxes do; from a :class:`SoftObstacles` store, all of them."""
+    if isinstance(soft, TrafficIndex):
+        return soft.segments(near=point, reach=reach + soft.max_radius + soft.safety_buffer)
+    return Segments(soft.uav, soft.t0, soft.t1, soft.p0, soft.p1)
 
 
 def approach_distance(request: LegRequest, voxel_size: float) -> float:

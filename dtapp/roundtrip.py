@@ -40,7 +40,7 @@ from typing import TypeAlias
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp.goal_windows import first_clear, goal_blocks
+from dtapp.goal_windows import first_clear, goal_blocks, nearby_traffic
 from dtapp.intervals import safe_intervals
 from dtapp.kernels.conflicts import ConflictIndex, Segments
 from dtapp.kernels.occupancy import SoftObstacles
@@ -294,17 +294,9 @@ def _meets_traffic_before(
         leg.cells[:-1][early] * vs,
         leg.cells[1:][early] * vs,
     )
-    if isinstance(soft, TrafficIndex):
-        start = leg.cells[0] * vs
-        reach = (
-            radius
-            + soft.max_radius
-            + soft.safety_buffer
-            + float(np.max(np.linalg.norm(own.p1 - start, axis=1), initial=0.0))
-        )
-        others = soft.segments(near=start, reach=reach)
-    else:
-        others = Segments(soft.uav, soft.t0, soft.t1, soft.p0, soft.p1)
+    start = leg.cells[0] * vs
+    flown = float(np.max(np.linalg.norm(own.p1 - start, axis=1), initial=0.0))
+    others = nearby_traffic(soft, start, radius + flown)
     live = (others.uav != row) & (others.t1 > others.t0)
     others = Segments(
         others.uav[live], others.t0[live], others.t1[live], others.p0[live], others.p1[live]

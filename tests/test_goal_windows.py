@@ -45,15 +45,24 @@ def test_a_hover_and_a_fly_by_block_what_they_should() -> None:
     np.testing.assert_allclose(bare[:, 0], [5.0, 25 - rho / 2], atol=1e-8)
 
 
-def test_blocked_times_match_sampled_distances() -> None:
-    rng = np.random.default_rng(4)
+def random_traffic(
+    seed: int, count: int, box: tuple[float, float]
+) -> tuple[np.ndarray, list[tuple[int, float, float, np.ndarray, np.ndarray]]]:
+    """Radii of 8 UAVs and ``count`` seeded segments ``(uav 1..7, t0, t1, p0, p1)`` starting
+    in the cube ``box``; every fourth one hovers."""
+    rng = np.random.default_rng(seed)
     radius = rng.uniform(0.3, 1.5, 8)
     rows = []
-    for k in range(60):
+    for k in range(count):
         t0 = float(rng.uniform(0, 50))
-        p0 = rng.uniform(0, 12, 3)
-        p1 = p0 + rng.uniform(-4, 4, 3) * (k % 4 != 0)  # every fourth one hovers
+        p0 = rng.uniform(box[0], box[1], 3)
+        p1 = p0 + rng.uniform(-4, 4, 3) * (k % 4 != 0)
         rows.append((int(rng.integers(1, 8)), t0, t0 + float(rng.uniform(0.5, 6)), p0, p1))
+    return radius, rows
+
+
+def test_blocked_times_match_sampled_distances() -> None:
+    radius, rows = random_traffic(seed=4, count=60, box=(0.0, 12.0))
     segments = segments_of(rows)  # type: ignore[arg-type]
     point, mine, buffer, wait = np.array([6.0, 6.0, 6.0]), 0.7, 0.5, 2.0
     blocks = blocked_arrivals(segments, radius, buffer, mine, 0, point, wait)
@@ -104,14 +113,7 @@ def test_the_approach_extends_a_hover_block_by_the_time_to_fly_clear() -> None:
 
 
 def test_approach_blocks_are_certain_conflicts_and_contain_the_hover_blocks() -> None:
-    rng = np.random.default_rng(5)
-    radius = rng.uniform(0.3, 1.5, 8)
-    rows = []
-    for k in range(50):
-        t0 = float(rng.uniform(0, 50))
-        p0 = rng.uniform(2, 10, 3)
-        p1 = p0 + rng.uniform(-4, 4, 3) * (k % 4 != 0)
-        rows.append((int(rng.integers(1, 8)), t0, t0 + float(rng.uniform(0.5, 6)), p0, p1))
+    radius, rows = random_traffic(seed=5, count=50, box=(2.0, 10.0))
     segments = segments_of(rows)  # type: ignore[arg-type]
     point, mine, buffer, wait, speed, approach = np.array([6.0, 6.0, 6.0]), 0.7, 0.5, 2.0, 1.5, 2.5
     hover = blocked_arrivals(segments, radius, buffer, mine, 0, point, wait)
