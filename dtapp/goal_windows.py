@@ -35,8 +35,6 @@ from dtapp.legs import LegRequest
 
 EDGE = 1e-9
 """Seconds taken off each end of a blocked interval."""
-APPROACH_STEPS = 40
-"""Golden-section steps of :func:`_approach_end` (the bracket shrinks by 0.618 each)."""
 
 
 def blocked_arrivals(
@@ -104,23 +102,39 @@ def _approach_end(
     segment, at ``d(tau)`` from the goal, is then closer than ``rho`` whenever
     ``d(tau) + speed (t - tau) < rho``. So each ``tau`` of ``[lo, hi]`` blocks
     ``[tau, tau + min(approach, rho - d(tau)) / speed)``; their union is ``(lo, E)`` with
-    ``E`` the largest ``tau + min(...)``, a concave function of ``tau`` (``d`` is convex
-    along a straight move), maximised by golden-section search. Any ``tau`` gives a sound
-    ``E``; the search only makes it larger."""
+    ``E`` the largest ``end(tau) = tau + min(approach, rho - d(tau)) / speed``.
+
+    ``end`` is concave on ``[lo, hi]`` (``d`` is convex along a straight move), so its
+    maximum is at an end of the span, at a kink of the ``min`` (where ``d = rho - approach``)
+    or where ``tau + (rho - d) / speed`` is stationary (``d' = speed``): all in closed form
+    with ``d(tau)^2 = |u|^2 s^2 + d_min^2``, ``s`` the time from the closest approach, and
+    ``d' = speed`` at ``s = speed d_min / (|u| sqrt(|u|^2 - speed^2))`` (never, if the
+    segment is no faster than ``speed``: then ``end`` only grows). Any ``tau`` gives a sound
+    ``E``; the largest candidate is the exact maximum."""
 
     def end(tau: NDArray[np.float64]) -> NDArray[np.float64]:
+        tau = np.clip(tau, lo, hi)
         d = np.linalg.norm(d0 + u * (tau - t0)[:, None], axis=1)
         return tau + np.clip(np.minimum(approach, rho - d), 0.0, None) / speed
 
-    a, b = lo.copy(), hi.copy()
-    ratio = (math.sqrt(5.0) - 1.0) / 2.0
-    for _ in range(APPROACH_STEPS):
-        m1 = b - ratio * (b - a)
-        m2 = a + ratio * (b - a)
-        left = end(m1) >= end(m2)
-        b = np.where(left, m2, b)
-        a = np.where(left, a, m1)
-    return np.maximum.reduce([hi, end(lo), end(hi), end(0.5 * (a + b))])
+    uu = np.einsum("ij,ij->i", u, u)
+    du = np.einsum("ij,ij->i", d0, u)
+    moving = uu > 0.0
+    safe_uu = np.where(moving, uu, 1.0)
+    closest = np.where(moving, t0 - du / safe_uu, hi)  # time of the closest approach
+    d_min2 = np.maximum(np.einsum("ij,ij->i", d0, d0) - du * du / safe_uu, 0.0)
+    fast = uu > speed * speed
+    stationary = np.where(
+        fast,
+        closest + speed * np.sqrt(d_min2) / np.sqrt(np.where(fast, uu * (uu - speed * speed), 1.0)),
+        hi,
+    )
+    kink = np.maximum(rho - approach, 0.0)
+    reach2 = (kink * kink - d_min2) / safe_uu
+    crossing = moving & (reach2 >= 0.0)
+    s_kink = np.sqrt(np.where(crossing, reach2, 0.0))
+    candidates = [lo, hi, stationary, closest - s_kink, closest + s_kink]
+    return np.maximum.reduce([hi, *(end(tau) for tau in candidates)])
 
 
 def merge_open(lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dtapp.goal_windows import blocked_arrivals, first_clear, merge_open
+from dtapp.goal_windows import _approach_end, blocked_arrivals, first_clear, merge_open
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import PLAN_MARGIN
 
@@ -144,3 +144,25 @@ def test_approach_blocks_are_certain_conflicts_and_contain_the_hover_blocks() ->
                 assert certain(float(t)), t
                 checked += 1
     assert checked > 50
+
+
+def test_the_approach_end_is_the_exact_maximum_over_the_span() -> None:
+    radius, rows = random_traffic(seed=7, count=80, box=(3.0, 9.0))
+    segments = segments_of(rows)  # type: ignore[arg-type]
+    point, mine, buffer = np.array([6.0, 6.0, 6.0]), 0.7, 0.5
+    rho = mine + radius[segments.uav] + buffer
+    span = segments.t1 - segments.t0
+    u = (segments.p1 - segments.p0) / span[:, None]
+    d0 = segments.p0 - point
+    lo, hi = segments.t0.copy(), segments.t1.copy()  # any sub-span of the segment will do
+    tried = 0
+    for speed, approach in [(1.5, 2.5), (0.4, 10.0), (6.0, 0.3)]:
+        ends = _approach_end(lo, hi, segments.t0, d0, u, rho, speed, approach)
+        for k in range(len(lo)):
+            tau = np.linspace(lo[k], hi[k], 20001)
+            d = np.linalg.norm(d0[k] + u[k] * (tau - segments.t0[k])[:, None], axis=1)
+            sampled = tau + np.clip(np.minimum(approach, rho[k] - d), 0.0, None) / speed
+            step = (hi[k] - lo[k]) / 20000 * (1.0 + np.linalg.norm(u[k]) / speed)
+            assert sampled.max() - 1e-9 <= ends[k] <= max(sampled.max(), hi[k]) + step + 1e-9
+            tried += bool(sampled.max() > hi[k] + 1e-6)
+    assert tried > 20  # the approach does extend many blocks
