@@ -20,9 +20,12 @@ from .spec import Experiment, PaperFigure
 
 
 def _runtime(row: Row) -> float:
+    """Seconds to the first conflict-free plan (the whole run where that is not recorded)."""
     limit = float(row["time_limit"]) if row["time_limit"] not in ("", None) else math.nan
     if row["solved"] != "true" or row["runtime_s"] in ("", None):
         return limit
+    if row.get("solved_s") not in ("", None):
+        return float(row["solved_s"])
     return float(row["runtime_s"])
 
 
@@ -66,9 +69,11 @@ def summarize(experiment: Experiment, rows: list[Row], out: Path) -> str:
         f"- Date: {dt.date.today().isoformat()}; machine: {'; '.join(machines) or '-'}",
         f"- Runs: {len(rows)}; instances per cell: up to {experiment.seeds} seeds; "
         f"generator `{experiment.generator}` {experiment.options or ''}",
-        "- Runtime: mean ± std over the cell's runs, the time limit counted for unsolved runs "
-        "(as the paper); flowtime ratio: median of flowtime / lower bound over solved runs; "
-        "ratio: the paper's mean runtime / ours.",
+        "- Runtime: seconds to the first conflict-free plan, mean ± std over the cell's runs, "
+        "the time limit counted for unsolved runs (as the paper); flowtime ratio: median of "
+        "flowtime / lower bound over solved runs, for the returned plan (and, where a "
+        "variant improves flowtime after its first conflict-free plan, that plan's in "
+        "brackets); ratio: the paper's mean runtime / ours.",
         "- Every plan was re-checked with `dtapp.validate`; a run is solved only if the "
         "solver said `solved` and the validator agreed.",
         "",
@@ -121,6 +126,16 @@ def _table_row(
         if r["lower_bound"] not in ("", None) and float(r["lower_bound"]) > 0
     ]
     ratio = statistics.median(ratios) if ratios else math.nan
+    at_first = [
+        float(r["flowtime_solved"]) / float(r["lower_bound"])
+        for r in solved
+        if r.get("flowtime_solved") not in ("", None)
+        and r["lower_bound"] not in ("", None)
+        and float(r["lower_bound"]) > 0
+    ]
+    flow = _fmt(ratio, 4)
+    if at_first and len(at_first) == len(ratios) and statistics.median(at_first) != ratio:
+        flow += f" ({statistics.median(at_first):.4f})"
     rss = max(
         (float(r["peak_rss_mb"]) for r in cell if r["peak_rss_mb"] not in ("", None)),
         default=math.nan,
@@ -133,7 +148,7 @@ def _table_row(
         speed = f"{fig.runtime_mean / mean:.1f}x" if mean > 0 else "-"
     return (
         f"| {label} | {n} | {len(cell)} | {success:.0f} | {_fmt(mean)} ± {_fmt(std)} | "
-        f"{_fmt(ratio, 4)} | {_fmt(rss, 0)} | {paper_s} | {paper_r} | {speed} |"
+        f"{flow} | {_fmt(rss, 0)} | {paper_s} | {paper_r} | {speed} |"
     )
 
 

@@ -43,6 +43,8 @@ def run(task: dict[str, Any]) -> dict[str, Any]:
         "runtime_s": float(stats["runtime_s"]),
         "compile_s": float(stats.get("compile_s", 0.0)),
         "flowtime": float(stats["flowtime"]),
+        "solved_s": _optional(stats.get("solved_s")),
+        "flowtime_solved": _optional(stats.get("flowtime_solved")),
         "lower_bound": float(stats["lower_bound"]),
         "delay_p50": float(delays["median"]),
         "delay_p95": float(delays["p95"]),
@@ -54,6 +56,10 @@ def run(task: dict[str, Any]) -> dict[str, Any]:
         "wall_s": time.perf_counter() - started,
         "reason": _reason(solution.status, validated, broken, stats, len(solution.rejected)),
     }
+
+
+def _optional(value: Any) -> float | None:
+    return None if value is None else float(value)
 
 
 def _reason(

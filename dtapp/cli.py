@@ -81,6 +81,13 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument(
         "--time-limit", type=argtypes.positive, default=300.0, help="seconds (default 300)"
     )
+    plan.add_argument(
+        "--improve",
+        type=argtypes.non_negative,
+        default=PlanConfig.improve,
+        help="seconds of flowtime improvement after the first conflict-free plan "
+        "(default 0: stop there, as the paper)",
+    )
     plan.add_argument("--seed", type=argtypes.non_negative_int, default=0, help="random seed")
     plan.add_argument(
         "--max-iterations", type=argtypes.non_negative_int, default=None, help="LNS cap"
@@ -347,6 +354,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             repair_expansions=args.repair_expansions,
             window_takeoff=args.window_takeoff == "on",
             time_limit=args.time_limit,
+            improve=args.improve,
             seed=args.seed,
             max_iterations=args.max_iterations,
             heuristic_weight=args.heuristic_weight,
@@ -363,11 +371,22 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             f"{solution.status}: {len(solution.paths)}/{len(scenario.fleet)} UAVs planned, "
             f"{stats['conflicts']} conflicting pairs, {stats['iterations']} repair iterations, "
             f"flowtime {stats['flowtime']:.3f} s ({_ratio(stats)} x lower bound), "
-            f"{stats['runtime_s']:.2f} s planning (+{stats['compile_s']:.2f} s start-up); "
+            f"{stats['runtime_s']:.2f} s planning (+{stats['compile_s']:.2f} s start-up)"
+            f"{_improved(stats)}; "
             f"wrote {args.output}",
             file=sys.stderr,
         )
     return EXIT_INTERRUPTED if stats.get("interrupted") else EXIT_OK
+
+
+def _improved(stats: Any) -> str:
+    if not stats.get("improve_iterations"):
+        return ""
+    return (
+        f", conflict-free after {stats['solved_s']:.2f} s with flowtime "
+        f"{stats['flowtime_solved']:.3f} s, then {stats['improvements']} of "
+        f"{stats['improve_iterations']} improvement iterations kept"
+    )
 
 
 def _ratio(stats: Any) -> str:

@@ -61,6 +61,11 @@ class PlanConfig:
     (:mod:`dtapp.handover_clashes`): ``reject`` the one later in the priority order before
     planning (default), or ``plan`` both and leave their conflict to the repair (the
     paper)."""
+    improve: float = 0.0
+    """Seconds of flowtime improvement after the first conflict-free plan (within the time
+    limit; :mod:`dtapp.improve`): MAPF-LNS's anytime phase, not in the paper. 0: stop at the
+    first conflict-free plan, as the paper does. With ``max_iterations``, the phase also
+    stops after that many iterations."""
     time_limit: float = 300.0
     """Seconds of planning (interpreter start and kernel compilation excluded)."""
     seed: int = 0
@@ -86,5 +91,7 @@ class PlanConfig:
             raise ValueError(f"--max-traffic-wait: must be >= 0, got {self.max_traffic_wait}")
         if self.repair_expansions < 0:
             raise ValueError(f"--repair-expansions: must be >= 0, got {self.repair_expansions}")
+        if not self.improve >= 0.0:
+            raise ValueError(f"--improve: must be >= 0, got {self.improve}")
         if self.seed < 0:
             raise ValueError(f"--seed: must be >= 0, got {self.seed}")

@@ -60,3 +60,11 @@ class RichProgress(StderrBars):
             completed=iteration,
             description=f"repair: {conflicts} conflicting pairs",
         )
+
+    def improvement(self, iteration: int, flowtime: float, elapsed: float) -> None:
+        self._bar.update(
+            self._repair,
+            visible=True,
+            completed=iteration,
+            description=f"improving: flowtime {flowtime:.1f} s",
+        )

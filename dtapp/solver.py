@@ -15,6 +15,10 @@ in a :class:`~dtapp.kernels.conflicts.ConflictIndex` (the replanned ones switche
 each new path is queried against, and the index is rebuilt only after an accepted repair.
 The best plan found is kept; an interrupt (Ctrl-C) ends the run with it.
 
+**Improvement** (``config.improve`` seconds, not in the paper): once the plan is
+conflict-free, large neighbourhood search on flowtime (:mod:`dtapp.improve`), through the
+same repair with a stricter acceptance: all new paths conflict-free and the flowtime lower.
+
 **PP** (the paper's baseline): the same order and planner, other UAVs hard: a UAV whose best
 path still has a conflict is rejected (the search minimises conflicts first, so a
 conflict-free path is found whenever one exists within the limits).
@@ -24,7 +28,7 @@ from __future__ import annotations
 
 import functools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from typing import Protocol
 
@@ -32,6 +36,7 @@ import numpy as np
 
 from dtapp.config import PlanConfig, Priority
 from dtapp.handover_clashes import handover_clashes
+from dtapp.improve import GAIN_TOL, IMPROVE_EXPANSIONS, delay_neighbourhood, pick_delayed
 from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, Segments, find_conflicts
 from dtapp.kernels.traffic import TrafficIndex
 from dtapp.landmarks import hub_landmarks
@@ -55,12 +60,17 @@ class Progress(Protocol):
 
     def iteration(self, iteration: int, conflicts: int, elapsed: float) -> None: ...
 
+    def improvement(self, iteration: int, flowtime: float, elapsed: float) -> None: ...
+
 
 class _Silent:
     def initial(self, planned: int, total: int) -> None:
         pass
 
     def iteration(self, iteration: int, conflicts: int, elapsed: float) -> None:
+        pass
+
+    def improvement(self, iteration: int, flowtime: float, elapsed: float) -> None:
         pass
 
 
@@ -211,6 +221,10 @@ class _FreeFlights:
         self._run = run
         self._paths: dict[int, UavPath | None] = {}
 
+    def known(self, row: int) -> UavPath | None:
+        """The free flight of ``row`` if it was planned already."""
+        return self._paths.get(row)
+
     def path(self, row: int) -> UavPath | None:
         if row not in self._paths:
             run = self._run
@@ -230,7 +244,7 @@ class _FreeFlights:
             float(scenario.fleet.radius[row]),
             exclude=row,
         )
-        by_time = np.argsort(hits.time, kind="stable")
+        by_time = np.lexsort((hits.b, hits.time))
         return list(dict.fromkeys(int(r) for r in hits.b[by_time]))
 
 
@@ -265,6 +279,8 @@ def solve_iicr(
     iterations = 0
     initial = 0
     best: tuple[int, dict[int, UavPath]] | None = None
+    solved: tuple[float, float] | None = None  # planning seconds and flowtime when first solved
+    improvement: _Improvement | None = None
     interrupted = False
     try:
         for k, row in enumerate(order):
@@ -298,10 +314,92 @@ def solve_iicr(
                     best = (len(pairs), dict(run.paths))
             history.append(len(pairs))
             progress.iteration(iterations, len(pairs), run.elapsed())
+        if not len(pairs):
+            solved = (run.elapsed(), _flowtime(scenario, run.paths))
+            if config.improve > 0:
+                improvement = _Improvement(run, index, free, pairs, order)
+                until = min(config.time_limit, solved[0] + config.improve)
+                flowtime = solved[1]
+                for accepted in improvement.steps(until):
+                    if accepted:
+                        best = (0, dict(run.paths))
+                        flowtime = _flowtime(scenario, best[1])
+                        improvement.history.append((run.elapsed(), flowtime))
+                    progress.improvement(improvement.iterations, flowtime, run.elapsed())
     except KeyboardInterrupt:
         interrupted = True
     paths = best[1] if best is not None else dict(run.paths)
-    return _solution(run, paths, iterations, history, interrupted, initial)
+    return _solution(run, paths, iterations, history, interrupted, initial, solved, improvement)
+
+
+def _flowtime(scenario: Scenario, paths: dict[int, UavPath]) -> float:
+    t_init = scenario.fleet.t_init
+    return float(sum(path.times[-1] - t_init[row] for row, path in paths.items()))
+
+
+class _Improvement:
+    """The flowtime phase (:mod:`dtapp.improve`) on a conflict-free plan."""
+
+    def __init__(
+        self,
+        run: _Run,
+        index: ConflictIndex,
+        free: _FreeFlights,
+        no_pairs: ConflictPairs,
+        order: list[int],
+    ) -> None:
+        self.run, self.index, self.free, self.no_pairs, self.order = (
+            run,
+            index,
+            free,
+            no_pairs,
+            order,
+        )
+        fleet = run.scenario.fleet
+        self.bound = lower_bound_times(fleet, run.scenario.grid.voxel_size)
+        self.excess = np.zeros(len(fleet))
+        for row in run.paths:
+            self._update(row)
+        self.failures = np.zeros(len(fleet), np.int64)
+        self.iterations = 0
+        self.accepted = 0
+        self.history: list[tuple[float, float]] = []
+        """Planning seconds and flowtime after each kept improvement."""
+
+    def _update(self, row: int) -> None:
+        # the flowtime above the free flight's once that is known, else above the bound
+        alone = self.free.known(row)
+        end = self.run.paths[row].times[-1]
+        if alone is not None:
+            self.excess[row] = max(end - alone.times[-1], 0.0)
+        else:
+            self.excess[row] = end - self.run.scenario.fleet.t_init[row] - self.bound[row]
+
+    def steps(self, until: float) -> Iterator[bool]:
+        """Improvement iterations until ``until`` (planning seconds), the iteration cap, or
+        no UAV left to draw; yields whether each iteration's new paths were kept."""
+        run = self.run
+        cap = run.config.max_iterations
+        while run.elapsed() < until and (cap is None or self.iterations < cap):
+            seed = pick_delayed(self.excess, self.failures, run.rng)
+            if seed is None:
+                return
+            alone = self.free.path(seed)
+            if alone is None or alone.times[-1] >= run.paths[seed].times[-1] - GAIN_TOL:
+                self.excess[seed] = 0.0  # as fast as it would be alone: nothing to gain
+                continue
+            self._update(seed)
+            self.iterations += 1
+            chosen = delay_neighbourhood(seed, self.free.blockers(self.index, seed))
+            _, accepted = _repair(run, self.index, self.no_pairs, chosen, self.order, seed)
+            if accepted:
+                self.accepted += 1
+                self.index = _index(run)
+                for row in chosen:
+                    self._update(row)
+            else:
+                self.failures[seed] += 1
+            yield accepted
 
 
 def _index(run: _Run) -> ConflictIndex:
@@ -313,13 +411,26 @@ def _index(run: _Run) -> ConflictIndex:
 
 
 def _repair(
-    run: _Run, index: ConflictIndex, pairs: ConflictPairs, chosen: list[int], order: list[int]
+    run: _Run,
+    index: ConflictIndex,
+    pairs: ConflictPairs,
+    chosen: list[int],
+    order: list[int],
+    delayed: int | None = None,
 ) -> tuple[ConflictPairs, bool]:
-    """Replan ``chosen``; keep the new paths (True) or restore the old ones (False)."""
+    """Replan ``chosen``; keep the new paths (True) or restore the old ones (False).
+
+    With ``delayed`` (the improvement phase, :mod:`dtapp.improve`), that UAV is replanned
+    first, each search is capped at ``IMPROVE_EXPANSIONS``, and the new paths are kept only
+    if all are conflict-free and their flowtime is lower."""
+    improving = delayed is not None
     rank = {row: k for k, row in enumerate(order)}
     chosen = sorted(set(chosen) & set(run.paths), key=rank.__getitem__)
     if run.config.repair_order == "random":
         chosen = [chosen[int(k)] for k in run.rng.permutation(len(chosen))]
+    if delayed is not None:
+        chosen = [delayed, *(r for r in chosen if r != delayed)]
+    cap = IMPROVE_EXPANSIONS if improving else run.config.repair_expansions or None
     old = {r: run.paths[r] for r in chosen}
     old_conflicts = {r: run.conflicts[r] for r in chosen}
     for r in chosen:
@@ -327,8 +438,8 @@ def _repair(
         del run.paths[r]
     ok = True
     for r in chosen:
-        path = run.plan_one(r, cap=run.config.repair_expansions or None)
-        if path is None and run.rejected.get(r) == CAPPED:
+        path = run.plan_one(r, cap=cap)
+        if path is None and run.rejected.get(r) == CAPPED and not improving:
             del run.rejected[r]  # kept as it was: its search ran out of expansions
             path = run.paths[r] = old[r]
             run.conflicts[r] = old_conflicts[r]
@@ -337,13 +448,16 @@ def _repair(
             run.rejected.pop(r, None)  # it was served before: this is a failed repair only
             ok = False
             break
-        if run.config.acceptance == "conflict-free" and run.conflicts[r] > 0:
+        if (improving or run.config.acceptance == "conflict-free") and run.conflicts[r] > 0:
             ok = False
             break
     new_pairs = pairs
     if ok:
         new_pairs = _recount(run, index, pairs, chosen)
-        if run.config.acceptance == "fewer-pairs" and len(new_pairs) > len(pairs):
+        if improving:
+            gain = sum(old[r].times[-1] - run.paths[r].times[-1] for r in chosen)
+            ok = not len(new_pairs) and gain > GAIN_TOL
+        elif run.config.acceptance == "fewer-pairs" and len(new_pairs) > len(pairs):
             ok = False
     if not ok:
         for r in chosen:
@@ -444,6 +558,8 @@ def _solution(
     history: list[int],
     interrupted: bool,
     conflicts_initial: int = 0,
+    solved: tuple[float, float] | None = None,
+    improvement: _Improvement | None = None,
 ) -> Solution:
     scenario = run.scenario
     fleet = scenario.fleet
@@ -454,10 +570,11 @@ def _solution(
         if row not in paths and row not in reasons:
             reasons[row] = "interrupted before it was planned" if interrupted else "not planned"
     status: Status = "failed" if len(pairs) else "partial" if reasons else "solved"
-    flowtime = float(sum(paths[r].times[-1] - fleet.t_init[r] for r in rows))
+    flowtime = _flowtime(scenario, paths)
     delays = np.array([paths[r].times[0] - fleet.t_init[r] for r in rows]) if rows else np.zeros(1)
+    runtime = run.elapsed()
     stats = {
-        "runtime_s": run.elapsed(),
+        "runtime_s": runtime,
         "iterations": iterations,
         "conflicts": len(pairs),
         "conflicts_history": history,
@@ -470,6 +587,11 @@ def _solution(
             "max": float(delays.max()),
         },
         "expansions": run.expanded,
+        "solved_s": solved[0] if solved is not None else None if len(pairs) else runtime,
+        "flowtime_solved": solved[1] if solved is not None else None if len(pairs) else flowtime,
+        "improve_iterations": improvement.iterations if improvement is not None else 0,
+        "improvements": improvement.accepted if improvement is not None else 0,
+        "flowtime_history": [list(h) for h in improvement.history] if improvement else [],
         "interrupted": interrupted,
         "solver": run.config.solver,
         "planner": run.config.planner,

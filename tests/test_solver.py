@@ -170,7 +170,7 @@ def test_determinism() -> None:
         assert (
             p.uav == q.uav and np.array_equal(p.cells, q.cells) and np.array_equal(p.times, q.times)
         )
-    timing = {"runtime_s", "compile_s"}
+    timing = {"runtime_s", "compile_s", "solved_s"}
     assert {k: v for k, v in one.stats.items() if k not in timing} == {
         k: v for k, v in two.stats.items() if k not in timing
     }
