@@ -133,6 +133,24 @@ def test_plan_writes_a_valid_plan(tmp_path: Path, files: tuple[Path, Path]) -> N
         assert key in plan["stats"], key
 
 
+def test_plan_improve_reports_the_first_conflict_free_plan(tmp_path: Path) -> None:
+    from tests.test_improve import transit_over_a_handover_data
+
+    scenario = tmp_path / "s.json"
+    scenario.write_text(json.dumps(transit_over_a_handover_data()))
+    out = tmp_path / "plan.json"
+    r = dtapp("plan", str(scenario), "-o", str(out), "--improve", "5")
+    assert r.returncode == 0, r.stderr
+    assert "improvement iterations kept" in r.stderr.strip().splitlines()[-1]
+    assert dtapp("validate", str(scenario), str(out)).returncode == 0
+    stats = json.loads(out.read_text())["stats"]
+    assert stats["improvements"] >= 1 and stats["flowtime"] < stats["flowtime_solved"]
+    assert stats["solved_s"] <= stats["runtime_s"] and stats["flowtime_history"]
+    bad = dtapp("plan", str(scenario), "-o", str(out), "--improve", "-1")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    assert "--improve" in bad.stderr
+
+
 def test_plan_bad_input_writes_nothing(tmp_path: Path, files: tuple[Path, Path]) -> None:
     out = tmp_path / "plan.json"
     files[0].write_text(json.dumps(b.scenario([b.uav(radius=0)])))

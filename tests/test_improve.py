@@ -19,6 +19,10 @@ REF = PlanConfig(planner="sfipp-st-reference", max_traffic_wait=40.0, time_limit
 
 
 def transit_over_a_handover() -> Scenario:
+    return parse_scenario(transit_over_a_handover_data())
+
+
+def transit_over_a_handover_data() -> dict[str, Any]:
     """``transit`` (the earlier deadline, so planned first) flies straight along ``y = 3``
     and back, over ``late``'s delivery at about 7 s and 18 s; ``late`` would hand over there
     from 7 s to 17 s. Planned second, ``late`` waits until ``transit`` is back past; planned
@@ -29,7 +33,7 @@ def transit_over_a_handover() -> Scenario:
     )
     late = b.uav("late", hub=(6, 0, 0), delivery=(6, 3, 0), t_init=4.0, wait=10.0,
                  deadline=40.0)  # fmt: skip
-    return parse_scenario(b.scenario([transit, late], shape=(12, 7, 3), safety_buffer=0.3))
+    return b.scenario([transit, late], shape=(12, 7, 3), safety_buffer=0.3)
 
 
 def checked(s: Scenario, **changes: Any) -> Solution:
