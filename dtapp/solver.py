@@ -317,15 +317,14 @@ def solve_iicr(
         if not len(pairs):
             solved = (run.elapsed(), _flowtime(scenario, run.paths))
             if config.improve > 0:
-                improvement = _Improvement(run, index, free, pairs, order)
+                improvement = _Improvement(run, index, free, pairs, order, solved[1])
                 until = min(config.time_limit, solved[0] + config.improve)
-                flowtime = solved[1]
                 for accepted in improvement.steps(until):
                     if accepted:
                         best = (0, dict(run.paths))
-                        flowtime = _flowtime(scenario, best[1])
-                        improvement.history.append((run.elapsed(), flowtime))
-                    progress.improvement(improvement.iterations, flowtime, run.elapsed())
+                    progress.improvement(
+                        improvement.iterations, improvement.flowtime, run.elapsed()
+                    )
     except KeyboardInterrupt:
         interrupted = True
     paths = best[1] if best is not None else dict(run.paths)
@@ -347,14 +346,15 @@ class _Improvement:
         free: _FreeFlights,
         no_pairs: ConflictPairs,
         order: list[int],
+        flowtime: float,
     ) -> None:
-        self.run, self.index, self.free, self.no_pairs, self.order = (
-            run,
-            index,
-            free,
-            no_pairs,
-            order,
-        )
+        self.run = run
+        self.index = index
+        self.free = free
+        self.no_pairs = no_pairs
+        self.order = order
+        self.flowtime = flowtime
+        """The current plan's flowtime."""
         fleet = run.scenario.fleet
         self.bound = lower_bound_times(fleet, run.scenario.grid.voxel_size)
         self.excess = np.zeros(len(fleet))
@@ -397,6 +397,8 @@ class _Improvement:
                 self.index = _index(run)
                 for row in chosen:
                     self._update(row)
+                self.flowtime = _flowtime(run.scenario, run.paths)
+                self.history.append((run.elapsed(), self.flowtime))
             else:
                 self.failures[seed] += 1
             yield accepted
