@@ -63,9 +63,10 @@ class PlanConfig:
     paper)."""
     improve: float = 0.0
     """Seconds of flowtime improvement after the first conflict-free plan (within the time
-    limit; :mod:`dtapp.improve`): MAPF-LNS's anytime phase, not in the paper. 0: stop at the
-    first conflict-free plan, as the paper does. With ``max_iterations``, the phase also
-    stops after that many iterations."""
+    limit; :mod:`dtapp.improve`; ``dtapp-iicr`` only): MAPF-LNS's anytime phase, not in the
+    paper. 0 (default): stop at the first conflict-free plan, as the paper does, so that a
+    run's time is its time to a solution. With ``max_iterations``, the phase also stops
+    after that many iterations."""
     time_limit: float = 300.0
     """Seconds of planning (interpreter start and kernel compilation excluded)."""
     seed: int = 0
