@@ -29,6 +29,17 @@ def _runtime(row: Row) -> float:
     return float(row["runtime_s"])
 
 
+def _flowtime_ratios(rows: list[Row], column: str) -> list[float]:
+    """``column`` over the lower bound, for the rows that have both."""
+    return [
+        float(r[column]) / float(r["lower_bound"])
+        for r in rows
+        if r.get(column) not in ("", None)
+        and r["lower_bound"] not in ("", None)
+        and float(r["lower_bound"]) > 0
+    ]
+
+
 def _mean_std(values: list[float]) -> tuple[float, float]:
     if not values:
         return math.nan, math.nan
@@ -120,19 +131,9 @@ def _table_row(
     solved = [r for r in cell if r["solved"] == "true"]
     success = 100.0 * len(solved) / len(cell)
     mean, std = _mean_std([_runtime(r) for r in cell])
-    ratios = [
-        float(r["flowtime"]) / float(r["lower_bound"])
-        for r in solved
-        if r["lower_bound"] not in ("", None) and float(r["lower_bound"]) > 0
-    ]
+    ratios = _flowtime_ratios(solved, "flowtime")
     ratio = statistics.median(ratios) if ratios else math.nan
-    at_first = [
-        float(r["flowtime_solved"]) / float(r["lower_bound"])
-        for r in solved
-        if r.get("flowtime_solved") not in ("", None)
-        and r["lower_bound"] not in ("", None)
-        and float(r["lower_bound"]) > 0
-    ]
+    at_first = _flowtime_ratios(solved, "flowtime_solved")
     flow = _fmt(ratio, 4)
     if at_first and len(at_first) == len(ratios) and statistics.median(at_first) != ratio:
         flow += f" ({statistics.median(at_first):.4f})"
