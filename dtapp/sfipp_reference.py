@@ -13,7 +13,12 @@ the law where the paper's pseudo-code is loose:
   tried at the earliest departure that fits ``I'`` (``td = max(g, I'.start - d / 2)``) and,
   when that one conflicts with soft obstacles, also at the earliest later departure free of
   them (within ``max_traffic_wait`` and the hard limits): the UAV hovers, or on the ground
-  at the start of an outbound leg waits before taking off, to let traffic pass. The paper's
+  at the start of an outbound leg waits before taking off, to let traffic pass. A try whose
+  earliest arrival (away from the goal, within the limits) is already dominated at the
+  node's own conflict count (see Dominance) is dropped before its conflicts are counted,
+  and its wait variant with it: counting would only serve to find that variant, which is
+  rarely of use (679 of 12.5 million such tries in an MCS-1000 initial plan would have
+  pushed one) while the counts were a third of the search's time. The paper's
   separate wait action "to the next safe interval" of ``v`` would hover inside an active
   NFZ (the interval gap *is* the NFZ) and is never taken.
 - **Soft conflicts** ``c``: a transition (the hover before a move, and the move) adds the
@@ -401,6 +406,24 @@ def plan_leg_reference(
         seq += 1
         heapq.heappush(heap, (c_new, 0, *key(c_new, g2, h(nxt), nxt), seq, len(cells) - 1))
 
+    def needless(n: int, k: int, x: float, d: float, nxt: Cell) -> bool:
+        """Whether the try departing at ``x`` can be dropped before counting its conflicts:
+        its arrival is past the deadline (so is its wait variant's), or, away from the goal
+        and within the endurance limit, already dominated at ``n``'s own conflicts (its wait
+        variant is dropped with it; see the module notes)."""
+        nonlocal pruned_deadline
+        g2 = x + d
+        f2 = g2 + h(nxt)
+        if f2 > request.latest_arrival:
+            pruned_deadline = True
+            return True
+        if nxt == goal_cell:
+            return False
+        t0 = takeoff[n] if not math.isnan(takeoff[n]) else x
+        if f2 > min(request.latest_arrival_endurance, t0 + request.airborne_budget):
+            return False
+        return dominated((nxt, k), min(conflicts[n], BUCKETS - 1), g2, with_open=True)
+
     def relax(n: int, js: list[int]) -> None:
         c, g, i_end = cells[n], arrival[n], interval_end[n]
         hover = not math.isnan(takeoff[n])  # airborne at c (not waiting on the ground)
@@ -422,6 +445,8 @@ def plan_leg_reference(
                     x_max = min(x_max, e - d - 0.5 * d_min)
                 tries = [x] + [t for t in ground_delays if x < t <= x_max]
                 for x_try in tries:
+                    if needless(n, k, x_try, d, nxt):
+                        continue
                     met = traffic.transition(c, nxt, g, hover, x_try, d)
                     push(n, k, e, x_try, d, met, nxt)
                     if not met:

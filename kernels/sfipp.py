@@ -28,7 +28,9 @@ Two kernels, one launch per leg either way; :meth:`CompiledSearch.plan` picks on
   the goal counts with the *same* stamp, so that the union is counted; a try that conflicts
   is also pushed at its ``free_departure``. The stamps continue above the largest mark left
   in the index (``mark.max()``), and the kernel clears the marks and restarts at 1 near the
-  i32 limit. Labels: a state touched in this search gets a *slot* (``mark[k] = (generation,
+  i32 limit. A try is first tested against the deadline and for dominance at the node's own
+  conflict count, as the reference's ``needless``: most tries end there, uncounted.
+  Labels: a state touched in this search gets a *slot* (``mark[k] = (generation,
   -1 - slot)``, negative so that the no-traffic kernel never mistakes it for a stamp), and a
   slot holds per bucket ``0..3`` a row (``tslot``): the best open node's ``(g, free_until)``
   and up to four closed labels ``(g, free_until)``, replaced round robin by the global
@@ -893,6 +895,22 @@ def _kernels() -> _Kernels:
                                 xt = exo[t - 1]
                             if t > 0 and not (td < xt and xt <= x_max):
                                 continue
+                            # an earliest arrival already dominated at this node's conflicts
+                            # is dropped with its wait variant, before any count (a later
+                            # arrival past the deadline likewise)
+                            g_try = xt + d
+                            if g_try + hn > deadline:
+                                pruned_deadline = 1
+                                continue
+                            t_try = takeoff
+                            if t_try == -ti.math.inf:
+                                t_try = xt
+                            in_limits = g_try + hn <= ti.min(endurance, t_try + budget)
+                            if not is_goal and in_limits:  # noqa: SIM102
+                                if dominated_f(mark, tslot, state, ti.min(cn, BUCKETS - 1), g_try,
+                                               gen, 1, seg_f, seg_i, ent, head, radius, pr,
+                                               me_row, me_r, there, horizon) != 0:  # fmt: skip
+                                    continue
                             met = 0
                             for ph in range(2):
                                 xp = xt
