@@ -184,10 +184,10 @@ def nearby_traffic(
     soft: TrafficIndex | SoftObstacles, point: NDArray[np.float64], reach: float
 ) -> Segments:
     """The segments of ``soft`` that may come within ``reach`` plus any UAV's conflict
-    distance of ``point`` (metres): from a :class:`TrafficIndex`, the rows whose paths'
-    boxes do; from a :class:`SoftObstacles` store, all of them."""
+    distance of ``point`` (metres): from a :class:`TrafficIndex`, those its grid lists
+    near the point (:meth:`TrafficIndex.near`); from a :class:`SoftObstacles` store, all."""
     if isinstance(soft, TrafficIndex):
-        return soft.segments(near=point, reach=reach + soft.max_radius + soft.safety_buffer)
+        return soft.near(point, reach + soft.max_radius + soft.safety_buffer)
     return Segments(soft.uav, soft.t0, soft.t1, soft.p0, soft.p1)
 
 

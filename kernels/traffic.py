@@ -79,6 +79,8 @@ class TrafficIndex:
         self.grid = TrafficGrid(float(cell), float(bucket), slots - 1)
         self.seg_f = np.zeros((256, SEG_F), np.float64)
         self.seg_i = np.zeros((256, SEG_I), np.int32)
+        self.seg_p1 = np.zeros((256, 3), np.float64)
+        """Each segment's end as inserted (``seg_f`` holds its velocity instead)."""
         self.ent = np.zeros((1024, ENT_I), np.int32)
         self.head = np.full(slots, -1, np.int32)
         self.mark = np.zeros(max(1, len(self.radius)), np.int32)
@@ -88,10 +90,9 @@ class TrafficIndex:
         self._rows: dict[int, tuple[int, int]] = {}
         self._paths: dict[int, Segments] = {}
         """Each row's segments as inserted (compaction re-inserts them bit for bit)."""
-        self._boxes: dict[int, NDArray[np.float64]] = {}
-        """Each row's bounding box of positions, ``(2, 3)``: lowest, highest."""
-        self._box_table: tuple[NDArray[np.int64], NDArray[np.float64]] | None = None
-        """Rows ascending and their boxes ``(n, 2, 3)``, rebuilt after a change."""
+        self._buckets = (0, -1)
+        """First and last time bucket any segment inserted since the last compaction lists."""
+        self._found = np.zeros(1024, np.int32)
 
     @property
     def max_radius(self) -> float:
@@ -119,16 +120,15 @@ class TrafficIndex:
         self.seg_i[start : start + n, 1] = 1
         lo32, hi32 = lo.astype(np.int32), hi.astype(np.int32)
         self.seg_i[start : start + n, 2:5] = lo32
+        self.seg_p1[start : start + n] = segments.p1
         self.n_seg += n
         self._rows[row] = (start, n)
         self._paths[row] = segments
-        self._box_table = None
-        self._boxes[row] = np.stack(
-            [
-                np.minimum(segments.p0.min(axis=0), segments.p1.min(axis=0)),
-                np.maximum(segments.p0.max(axis=0), segments.p1.max(axis=0)),
-            ]
-        )
+        first, last = int(lo[:, 0].min()), int(hi[:, 0].max())
+        if self._buckets[0] > self._buckets[1]:
+            self._buckets = (first, last)
+        else:
+            self._buckets = (min(first, self._buckets[0]), max(last, self._buckets[1]))
         self.n_ent = int(
             _kernels().link(lo32, hi32, self.ent, self.head, start, n, self.n_ent, self.grid.mask)
         )
@@ -139,8 +139,6 @@ class TrafficIndex:
         if span is None:
             return
         del self._paths[row]
-        del self._boxes[row]
-        self._box_table = None
         start, n = span
         self.seg_i[start : start + n, 1] = 0
         self.n_dead += n
@@ -174,6 +172,7 @@ class TrafficIndex:
             size = max(n_seg, 2 * len(self.seg_f))
             self.seg_f = _grown(self.seg_f, size)
             self.seg_i = _grown(self.seg_i, size)
+            self.seg_p1 = _grown(self.seg_p1, size)
         if n_ent > len(self.ent):
             self.ent = _grown(self.ent, max(n_ent, 2 * len(self.ent)))
 
@@ -183,28 +182,16 @@ class TrafficIndex:
         self.n_seg = self.n_ent = self.n_dead = 0
         self.head.fill(-1)
         self._rows = {}
+        self._buckets = (0, -1)
         for row, segments in living:
             self.insert(row, segments)
 
     def _segments_of(self, row: int) -> Segments:
         return self._paths[row]
 
-    def segments(self, near: NDArray[np.float64] | None = None, reach: float = 0.0) -> Segments:
-        """Every living segment, rows ascending, each row's as inserted; with ``near`` (a
-        point), only the rows whose path's bounding box comes within ``reach`` of it."""
+    def segments(self) -> Segments:
+        """Every living segment, rows ascending, each row's as inserted."""
         rows = sorted(self._paths)
-        if near is not None and rows:
-            if self._box_table is None:
-                self._box_table = (
-                    np.array(rows, np.int64),
-                    np.stack([self._boxes[r] for r in rows]),
-                )
-            ids, boxes = self._box_table
-            point = np.asarray(near, np.float64)
-            close = np.all(boxes[:, 0] - reach <= point, axis=1) & np.all(
-                point <= boxes[:, 1] + reach, axis=1
-            )
-            rows = ids[close].tolist()
         parts = [self._paths[r] for r in rows]
         if not parts:
             empty = np.zeros(0)
@@ -217,6 +204,38 @@ class TrafficIndex:
             t1=np.concatenate([p.t1 for p in parts]),
             p0=np.concatenate([p.p0 for p in parts]),
             p1=np.concatenate([p.p1 for p in parts]),
+        )
+
+    def near(self, point: NDArray[np.float64], reach: float) -> Segments:
+        """The living segments whose horizontal box comes within ``reach`` of ``point``
+        (metres) at any time, as inserted, in pool order: those listed in the grid cells
+        that ``point``'s square of half-side ``reach`` covers, over every time bucket in use
+        (so possibly a few more)."""
+        g = self.grid
+        x, y = float(point[0]), float(point[1])
+        cells = np.clip(
+            np.floor(np.array([x - reach, y - reach, x + reach, y + reach]) / g.cell),
+            -_CELL_LIMIT,
+            _CELL_LIMIT,
+        ).astype(np.int64)
+        first, last = self._buckets
+        x_lo, y_lo, x_hi, y_hi = (int(c) for c in cells)
+        gather = _kernels().gather
+        while True:
+            found = int(
+                gather(self.seg_i, self.ent, self.head, self._found, len(self._found), g.mask,
+                       first, last, x_lo, x_hi, y_lo, y_hi)
+            )  # fmt: skip
+            if found <= len(self._found):
+                break
+            self._found = np.zeros(2 * found, np.int32)
+        k = np.sort(self._found[:found])
+        return Segments(
+            uav=self.seg_i[k, 0].copy(),
+            t0=self.seg_f[k, 0].copy(),
+            t1=self.seg_f[k, 1].copy(),
+            p0=self.seg_f[k, 2:5].copy(),
+            p1=self.seg_p1[k].copy(),
         )
 
     def arrays(self) -> tuple[Any, ...]:
@@ -719,6 +738,7 @@ def _build_funcs() -> Any:
         hover_entry=entry_f,
         ball_exit=exit_f,
         slot_of=slot_f,
+        visit=visit_f,
     )
 
 
@@ -733,11 +753,13 @@ class _Funcs:
     hover_entry: Any
     ball_exit: Any
     slot_of: Any
+    visit: Any
 
 
 @dataclass(frozen=True)
 class _Kernels:
     link: Any
+    gather: Any
     geometry_probe: Any
     query_probe: Any
 
@@ -765,6 +787,27 @@ def _kernels() -> _Kernels:
                         head[slot] = k
                         k += 1
         return k
+
+    def gather(
+        seg_i: I32_2, ent: I32_2, head: I32_1, out: I32_1, cap: int, mask: int, tb_lo: int,
+        tb_hi: int, x_lo: int, x_hi: int, y_lo: int, y_hi: int,
+    ) -> int:  # fmt: skip
+        # the living segments listed in cells [x_lo, x_hi] x [y_lo, y_hi] of time buckets
+        # [tb_lo, tb_hi], each once; the first cap into out, the count returned
+        ti.loop_config(serialize=True)
+        n = 0
+        for tb in range(tb_lo, tb_hi + 1):
+            for cx in range(x_lo, x_hi + 1):
+                for cy in range(y_lo, y_hi + 1):
+                    e = head[fn.slot_of(tb, cx, cy, mask)]
+                    while e >= 0:
+                        k = fn.visit(ent, seg_i, e, tb, cx, cy, tb_lo, x_lo, y_lo, -1)
+                        if k >= 0:
+                            if n < cap:
+                                out[n] = k
+                            n += 1
+                        e = ent[e, 1]
+        return n
 
     def geometry_probe(cases: F64_2, out: F64_2, n: int) -> None:
         # test hook: case rows = start(3) vel(3) d q0(3) u(3) a b rho point(3) t_from
@@ -819,6 +862,7 @@ def _kernels() -> _Kernels:
 
     return _Kernels(
         link=compile_kernel(link, "kernel"),
+        gather=compile_kernel(gather, "kernel"),
         geometry_probe=compile_kernel(geometry_probe, "kernel"),
         query_probe=compile_kernel(query_probe, "kernel"),
     )

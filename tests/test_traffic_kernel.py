@@ -149,7 +149,7 @@ def test_removal_compacts_without_losing_paths() -> None:
     assert math.isfinite(float(index.seg_f[: index.n_seg, 0].max()))
 
 
-def test_segments_near_a_point_are_the_rows_whose_box_reaches_it() -> None:
+def test_segments_near_a_point_are_those_whose_box_reaches_it() -> None:
     index = TrafficIndex(np.ones(4), 0.5)
 
     def line(a: list[float], b: list[float]) -> Segments:
@@ -160,11 +160,54 @@ def test_segments_near_a_point_are_the_rows_whose_box_reaches_it() -> None:
     index.insert(0, line([0, 0, 0], [10, 0, 0]))
     index.insert(1, line([0, 20, 0], [10, 20, 0]))
     index.insert(2, line([5, 5, 0], [5, 15, 0]))
-    near = index.segments(near=np.array([5.0, 3.0, 0.0]), reach=3.5)
-    assert sorted(set(near.uav.tolist())) == [0, 2]
-    assert len(index.segments(near=np.array([50.0, 50.0, 0.0]), reach=3.5)) == 0
+    near = index.near(np.array([5.0, 3.0, 0.0]), 3.5)
+    assert sorted(near.uav.tolist()) == [0, 2]
+    assert len(index.near(np.array([50.0, 50.0, 0.0]), 3.5)) == 0
     index.remove(2)
-    index.insert(3, line([4, 4, 0], [6, 4, 0]))  # the row table is rebuilt after changes
-    near = index.segments(near=np.array([5.0, 3.0, 0.0]), reach=3.5)
-    assert sorted(set(near.uav.tolist())) == [0, 3]
+    index.insert(3, line([4, 4, 0], [6, 4, 0]))
+    near = index.near(np.array([5.0, 3.0, 0.0]), 3.5)
+    assert sorted(near.uav.tolist()) == [0, 3]
     np.testing.assert_array_equal(index.segments().uav, [0, 1, 3])
+
+
+def test_near_finds_every_segment_within_reach_as_inserted() -> None:
+    rng = np.random.default_rng(11)
+    index = TrafficIndex(np.full(40, 0.5), 0.5)
+    paths = {}
+    for row in range(40):
+        n = int(rng.integers(1, 30))
+        t = np.cumsum(rng.uniform(0.1, 3.0, n + 1)) + rng.uniform(0, 200)
+        p = np.cumsum(rng.uniform(-2, 2, (n + 1, 3)), axis=0) + rng.uniform(0, 60, 3)
+        paths[row] = Segments(np.full(n, row, np.int32), t[:-1], t[1:], p[:-1], p[1:])
+        index.insert(row, paths[row])
+    for row in range(0, 40, 3):
+        index.remove(row)  # dead segments are never found
+    living = index.segments()
+    lo = np.minimum(living.p0, living.p1)[:, :2]
+    hi = np.maximum(living.p0, living.p1)[:, :2]
+    for _ in range(50):
+        point = rng.uniform(0, 60, 3)
+        reach = float(rng.uniform(0.5, 8.0))
+        gap = np.linalg.norm(np.maximum(np.maximum(lo - point[:2], point[:2] - hi), 0), axis=1)
+        near = index.near(point, reach)
+        found = {(int(u), float(a)) for u, a in zip(near.uav, near.t0, strict=True)}
+        within = {
+            (int(u), float(a))
+            for u, a, close in zip(living.uav, living.t0, gap <= reach, strict=True)
+            if close
+        }
+        assert within <= found
+        assert len(found) == len(near)  # each once
+        # only the grid's cell granularity adds more: nothing beyond a cell's diagonal
+        cell = index.grid.cell
+        assert found <= {
+            (int(u), float(a))
+            for u, a, close in zip(living.uav, living.t0, gap <= reach + 2 * cell, strict=True)
+            if close
+        }
+        # as inserted, bit for bit
+        for u, a, b, p0, p1 in zip(near.uav, near.t0, near.t1, near.p0, near.p1, strict=True):
+            mine = paths[int(u)]
+            i = int(np.flatnonzero(mine.t0 == a)[0])
+            assert b == mine.t1[i]
+            assert np.array_equal(p0, mine.p0[i]) and np.array_equal(p1, mine.p1[i])
