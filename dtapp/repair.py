@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,21 +49,36 @@ class RepairState:
                     todo.append(nxt)
         return sorted(seen)
 
+    _moves: tuple[NDArray[Any], ...] | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
+
     def positions_at(self, t: float) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-        """Rows airborne at ``t`` and their positions (metres)."""
-        rows, points = [], []
-        vs = self.scenario.grid.voxel_size
-        for row, path in self.paths.items():
-            times = path.times
-            if len(times) < 2 or not times[0] <= t < times[-1]:
-                continue
-            k = int(np.searchsorted(times, t, side="right")) - 1
-            t0, t1 = times[k], times[k + 1]
-            w = 0.0 if t1 <= t0 else (t - t0) / (t1 - t0)
-            p = path.cells[k] + w * (path.cells[k + 1] - path.cells[k])
-            rows.append(row)
-            points.append(p * vs)
-        return np.array(rows, np.int64), np.array(points, np.float64).reshape(-1, 3)
+        """Rows airborne at ``t`` (in the order of ``paths``) and their positions (metres)."""
+        if self._moves is None:
+            self._moves = _moves(self.paths)
+        rows, t0, t1, c0, c1 = self._moves
+        live = np.flatnonzero((t0 <= t) & (t < t1))
+        w = (t - t0[live]) / (t1[live] - t0[live])
+        points = c0[live] + w[:, None] * (c1[live] - c0[live])
+        return rows[live], points * self.scenario.grid.voxel_size
+
+
+def _moves(paths: dict[int, UavPath]) -> tuple[NDArray[Any], ...]:
+    """Every path's consecutive waypoint pairs as flat arrays, paths in order: row, start
+    and end time, start and end voxel. At any time each path has at most one pair with
+    ``t0 <= t < t1`` (its times never decrease)."""
+    parts = [(row, path) for row, path in paths.items() if len(path) >= 2]
+    if not parts:
+        empty = np.zeros(0)
+        cells = np.zeros((0, 3), np.int64)
+        return np.zeros(0, np.int64), empty, empty, cells, cells
+    rows = np.concatenate([np.full(len(p) - 1, r, np.int64) for r, p in parts])
+    t0 = np.concatenate([p.times[:-1] for _, p in parts])
+    t1 = np.concatenate([p.times[1:] for _, p in parts])
+    c0 = np.concatenate([p.cells[:-1] for _, p in parts])
+    c1 = np.concatenate([p.cells[1:] for _, p in parts])
+    return rows, t0, t1, c0, c1
 
 
 Neighbourhood = Callable[[RepairState, int, np.random.Generator], list[int]]

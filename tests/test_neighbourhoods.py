@@ -11,7 +11,7 @@ import pytest
 
 from dtapp import parse_scenario, validate
 from dtapp.config import PlanConfig
-from dtapp.model import Scenario
+from dtapp.model import Scenario, UavPath
 from dtapp.plugin_manager import collect_parts, get_plugin_manager
 from dtapp.plugins import neighbourhoods as nb
 from dtapp.repair import RepairState
@@ -120,3 +120,26 @@ def test_adaptive_moves_the_drawn_arms_weight_towards_its_reward(
         drawn.append(arm())
     assert heuristic.weights.min() == pytest.approx(nb.MIN_WEIGHT)
     assert set(drawn) == set(range(len(nb.ADAPTIVE_ARMS)))  # none is ever shut out
+
+
+def test_positions_at_interpolate_each_airborne_path() -> None:
+    s = crossing_in_the_way()
+    paths = {
+        0: UavPath("X", np.array([[4, 0, 0], [4, 1, 0], [4, 1, 0], [4, 2, 1]]), np.array(
+            [1.0, 2.0, 4.0, 4.0]
+        )),
+        1: UavPath("A", np.array([[0, 4, 0]]), np.array([3.0])),  # a single waypoint: never
+        2: UavPath("B", np.array([[13, 4, 0], [12, 4, 0]]), np.array([2.5, 3.5])),
+    }  # fmt: skip
+    state = RepairState(s, paths, {})
+    vs = s.grid.voxel_size
+    for t, rows, points in [
+        (0.5, [], []),
+        (1.5, [0], [[4, 0.5, 0]]),
+        (3.0, [0, 2], [[4, 1, 0], [12.5, 4, 0]]),  # hovering, and mid-move
+        (3.5, [0], [[4, 1, 0]]),  # B has landed: its last instant is not airborne
+        (4.0, [], []),  # X's zero-length last row ends it
+    ]:
+        got_rows, got_points = state.positions_at(t)
+        assert got_rows.tolist() == rows, t
+        np.testing.assert_allclose(got_points, np.array(points).reshape(-1, 3) * vs)
