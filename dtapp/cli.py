@@ -76,7 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--solver", default="dtapp-iicr", help="multi-agent solver")
     plan.add_argument("--planner", default="sfipp-st", help="single-agent planner")
     plan.add_argument("--pruning", default="directional", help="neighbour pruning rule")
-    plan.add_argument("--neighbourhood", default="collision-graph", help="LNS neighbourhood")
+    plan.add_argument(
+        "--neighbourhood", default=PlanConfig.neighbourhood, help="LNS neighbourhood heuristic"
+    )
     plan.add_argument("--neighbourhood-size", type=argtypes.positive_int, default=10, help="LNS N")
     plan.add_argument(
         "--time-limit", type=argtypes.positive, default=300.0, help="seconds (default 300)"
@@ -140,6 +142,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="delay a take-off to the delivery's first clear window when traffic there "
         "blocks the earliest arrival, or to the hub's next clear window when it would take "
         "off into traffic (default on; off: the paper)",
+    )
+    plan.add_argument(
+        "--interleave-handovers",
+        choices=["on", "off"],
+        default="on",
+        help="in a repair led by two neighbouring handovers (--neighbourhood handovers), "
+        "plan the second between the first's handover and its return (default on; off: "
+        "each roundtrip whole)",
     )
     plan.add_argument(
         "--handover-clashes",
@@ -353,6 +363,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             priority=args.priority,
             repair_expansions=args.repair_expansions,
             window_takeoff=args.window_takeoff == "on",
+            interleave_handovers=args.interleave_handovers == "on",
             time_limit=args.time_limit,
             improve=args.improve,
             seed=args.seed,

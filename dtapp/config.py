@@ -36,8 +36,11 @@ class PlanConfig:
     ``t-init`` where hubs are shared, by at least ``SHARED_HUB_LOAD`` UAVs per hub on
     average, else ``deadline``; see :func:`dtapp.solver.priority_order`). Ties in a seeded
     random order."""
-    neighbourhood: str = "collision-graph"
-    """LNS neighbourhood heuristic (``collision-graph``, ``random``, ``conflict-site``)."""
+    neighbourhood: str = "handovers"
+    """LNS neighbourhood heuristic (``dtapp plugins``): ``handovers`` (default:
+    ``collision-graph``, the paper's, and every other time, while some do conflict, a pair
+    of neighbouring handovers with the traffic at their deliveries), ``collision-graph``,
+    ``random``, ``conflict-site``, ``blockers``, ``adaptive``."""
     neighbourhood_size: int = 10
     """UAVs replanned per LNS iteration (the paper's N)."""
     acceptance: Acceptance = "fewer-pairs"
@@ -53,6 +56,10 @@ class PlanConfig:
     """Delay the take-off of an outbound leg whose delivery is busy to the delivery's first
     clear window, and one that takes off into traffic to the hub's next clear window
     (:mod:`dtapp.roundtrip`); ``False``: the paper's take-off."""
+    interleave_handovers: bool = True
+    """In a repair led by two neighbouring handovers (the ``handovers`` heuristic), plan the
+    second between the first's handover and its return, with late entries
+    (:func:`dtapp.solver._handover_neighbours`); ``False``: each roundtrip whole."""
     repair_expansions: int = 0
     """Expansions a replanned UAV's search may take in a repair before the UAV keeps its
     old path (0: no cap)."""

@@ -52,6 +52,16 @@ NEAR_OCTILE = 2.0
 """Voxel edges over the octile distance that a first, cheap flight query explores."""
 
 
+def neighbouring_handovers(scenario: Scenario, a: int, b: int) -> bool:
+    """Whether fleet rows ``a`` and ``b`` are roundtrip UAVs with handovers whose delivery
+    voxels are closer than their separation: one must leave before the other arrives."""
+    fleet = scenario.fleet
+    if fleet.outbound[a] or fleet.outbound[b] or fleet.wait[a] <= 0 or fleet.wait[b] <= 0:
+        return False
+    gap = float(np.linalg.norm((fleet.delivery[a] - fleet.delivery[b]) * scenario.grid.voxel_size))
+    return gap < float(fleet.radius[a] + fleet.radius[b] + scenario.safety_buffer)
+
+
 @dataclass(frozen=True)
 class Clash:
     """Two UAVs (fleet rows) that cannot both be served: ``rejected`` yields to ``kept``."""

@@ -93,6 +93,11 @@ class SearchOptions:
     landmarks: LandmarkTable | None = None
     """Distance fields that strengthen the heuristic to ``max(h, landmark bound)``
     (:mod:`dtapp.landmarks`); ``None``: the plain heuristic (the paper)."""
+    late_entries: bool = False
+    """Also try each conflict-free move into a voxel near the goal at its first free
+    departure after the traffic it would next meet has passed (see
+    :mod:`dtapp.sfipp_reference`): the hover that waits out a neighbour's handover. Off by
+    default; the solver turns it on for the second of two neighbouring handovers."""
 
 
 @dataclass(frozen=True, eq=False)

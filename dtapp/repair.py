@@ -53,6 +53,31 @@ class RepairState:
         default=None, init=False, repr=False, compare=False
     )
 
+    def closest_approach(
+        self, point: NDArray[np.float64], t_lo: float, t_hi: float
+    ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Rows airborne at some instant of ``[t_lo, t_hi]`` and the least distance
+        (metres) of each from ``point`` (metres) meanwhile, rows ascending."""
+        if self._moves is None:
+            self._moves = _moves(self.paths)
+        rows, t0, t1, c0, c1 = self._moves
+        live = np.flatnonzero((t0 <= t_hi) & (t1 >= t_lo))
+        if not len(live):
+            return np.zeros(0, np.int64), np.zeros(0)
+        vs = self.scenario.grid.voxel_size
+        dt = np.maximum(t1[live] - t0[live], 1e-12)
+        s0 = np.clip((t_lo - t0[live]) / dt, 0.0, 1.0)
+        s1 = np.clip((t_hi - t0[live]) / dt, 0.0, 1.0)
+        a, step = c0[live] * vs, (c1[live] - c0[live]) * vs
+        length2 = np.einsum("ij,ij->i", step, step)
+        along = np.einsum("ij,ij->i", point - a, step) / np.maximum(length2, 1e-12)
+        best = np.clip(along, s0, s1)
+        gap = np.linalg.norm(a + best[:, None] * step - point, axis=1)
+        found, inverse = np.unique(rows[live], return_inverse=True)
+        least = np.full(len(found), np.inf)
+        np.minimum.at(least, inverse, gap)
+        return found, least
+
     def positions_at(self, t: float) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Rows airborne at ``t`` (in the order of ``paths``) and their positions (metres)."""
         if self._moves is None:
@@ -81,5 +106,15 @@ def _moves(paths: dict[int, UavPath]) -> tuple[NDArray[Any], ...]:
     return rows, t0, t1, c0, c1
 
 
+class Led(list[int]):
+    """A heuristic's rows whose first ``lead`` are replanned first, in their order; the
+    solver orders the rest (``PlanConfig.repair_order``)."""
+
+    def __init__(self, rows: list[int], lead: int) -> None:
+        super().__init__(rows)
+        self.lead = lead
+
+
 Neighbourhood = Callable[[RepairState, int, np.random.Generator], list[int]]
-"""``(state, size N, rng) -> rows to replan`` (a non-empty subset of the planned rows)."""
+"""``(state, size N, rng) -> rows to replan`` (a non-empty subset of the planned rows; a
+:class:`Led` list to have some replanned first)."""

@@ -77,6 +77,8 @@ class RoundtripResult:
     legs_planned: int
     conflicts: int = 0
     """Soft conflicts of the path (sum over its legs, see :mod:`dtapp.sfipp_reference`)."""
+    return_conflicts: int = 0
+    """Those of its return leg (0 for outbound missions)."""
     stopped: bool = False
     """A leg search hit ``SearchOptions.max_expansions``: nothing is proven (try a larger cap)."""
 
@@ -186,11 +188,74 @@ def plan_roundtrip(
             return RoundtripResult(None, _reason(back, "return"), expanded, legs, stopped=True)
         if back.found:
             path = _path(fleet.ids[row], [out, back])
-            return RoundtripResult(path, "", expanded, legs, out.conflicts + back.conflicts)
+            conflicts = out.conflicts + back.conflicts
+            return RoundtripResult(
+                path, "", expanded, legs, conflicts, return_conflicts=back.conflicts
+            )
         reason = _reason(back, "return")
         if back.status == "unreachable":
             break
     return RoundtripResult(None, reason, expanded, legs)
+
+
+def handover_end(scenario: Scenario, row: int, path: UavPath) -> int:
+    """Index of the first row of roundtrip ``path`` (UAV ``row``'s) at its delivery: its
+    arrival; the handover lasts ``wait`` seconds from there."""
+    at = np.all(path.cells == scenario.fleet.delivery[row], axis=1)
+    return int(np.argmax(at))
+
+
+def until_handover_end(scenario: Scenario, row: int, path: UavPath) -> UavPath:
+    """``path`` up to the end of its handover: the outbound flight and the wait."""
+    k = handover_end(scenario, row, path)
+    end = float(path.times[k]) + float(scenario.fleet.wait[row])
+    cells, times = path.cells[: k + 1], path.times[: k + 1]
+    if end > times[-1]:
+        cells = np.concatenate([cells, cells[-1:]])
+        times = np.concatenate([times, [end]])
+    return UavPath(uav=path.uav, cells=cells, times=times)
+
+
+def replan_return(
+    scenario: Scenario,
+    space: SearchSpace,
+    row: int,
+    path: UavPath,
+    options: SearchOptions,
+    leg_planner: LegPlanner,
+    soft: SoftStore,
+) -> RoundtripResult:
+    """UAV ``row``'s roundtrip ``path`` with the return leg planned again against ``soft``
+    (never holding the UAV itself), from the end of the same handover; the outbound flight is
+    kept as it is. ``conflicts`` and ``return_conflicts`` count the new return leg's; no path
+    when no return meets the endurance."""
+    fleet = scenario.fleet
+    k = handover_end(scenario, row, path)
+    hub, delivery = _cell(fleet.hub[row]), _cell(fleet.delivery[row])
+    back = leg_planner(
+        space,
+        LegRequest(
+            start=delivery,
+            goal=hub,
+            depart=float(path.times[k]) + float(fleet.wait[row]),
+            speed=float(fleet.speed[row]),
+            exempt=(hub, delivery),
+            latest_arrival_endurance=float(path.times[0]) + _limit(fleet.endurance[row]),
+            radius=float(fleet.radius[row]),
+        ),
+        options,
+        soft,
+        row,
+    )
+    if not back.found:
+        return RoundtripResult(
+            None, _reason(back, "return"), back.expanded, 1, stopped=back.status == "budget"
+        )
+    outbound = LegResult("found", path.cells[: k + 1], path.times[: k + 1], 0, 0)
+    new = _path(fleet.ids[row], [outbound, back])
+    return RoundtripResult(
+        new, "", back.expanded, 1, back.conflicts, return_conflicts=back.conflicts
+    )
 
 
 WINDOW_EXPANSIONS = 50_000

@@ -32,7 +32,7 @@ from dtapp.goal_windows import goal_blocks
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import SoftObstacles
 from dtapp.kernels.sfipp import CompiledSearch
-from dtapp.kernels.traffic import TrafficIndex
+from dtapp.kernels.traffic import TrafficIndex, late_entry_reach
 from dtapp.legs import LegRequest, LegResult, SearchOptions, SearchSpace, move_duration
 from dtapp.pruning import OFFSETS
 
@@ -201,6 +201,7 @@ def plan_leg_kernel(
         goal_wait=request.goal_wait,
         max_traffic_wait=options.max_traffic_wait,
         heuristic_weight=options.heuristic_weight,
+        late_reach=_late_reach(options, request, index),
         landmarks=None if table is None else table.distance,
         goal_landmarks=None if table is None else table.goal_distances(request.start, request.goal),
         landmark_margin=0.0 if table is None else table.margin,
@@ -214,3 +215,10 @@ def plan_leg_kernel(
         outcome.generated,
         outcome.conflicts,
     )
+
+
+def _late_reach(options: SearchOptions, request: LegRequest, index: TrafficIndex | None) -> float:
+    """The kernel's late-entry reach: 0 (none) unless ``options.late_entries`` and traffic."""
+    if not options.late_entries or index is None or index.n_seg <= index.n_dead:
+        return 0.0
+    return late_entry_reach(request.radius, index.max_radius, index.safety_buffer)

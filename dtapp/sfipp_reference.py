@@ -18,7 +18,16 @@ the law where the paper's pseudo-code is loose:
   node's own conflict count (see Dominance) is dropped before its conflicts are counted,
   and its wait variant with it: counting would only serve to find that variant, which is
   rarely of use (679 of 12.5 million such tries in an MCS-1000 initial plan would have
-  pushed one) while the counts were a third of the search's time. The paper's
+  pushed one) while the counts were a third of the search's time. With
+  ``SearchOptions.late_entries`` (a repair's second UAV of two neighbouring handovers,
+  :func:`dtapp.solver._handover_neighbours`), a try into a voxel near the goal (within
+  :func:`~dtapp.kernels.traffic.late_entry_reach`) that meets nobody, or was dropped so, is
+  also tried at its *late entry* (:meth:`_Traffic.next_free_departure`): the first free
+  departure after the next traffic it would meet has passed, ``LATE_MARGIN`` later. The
+  earliest try into the voxel next to a busy delivery meets nobody while the delivery is
+  still empty, and every later arrival where the UAV waits is dominated by that earliest
+  one, so without it the search never hovers out of reach until a neighbour's handover
+  ends. The margin lets the neighbour leave along any route that opens the gap. The paper's
   separate wait action "to the next safe interval" of ``v`` would hover inside an active
   NFZ (the interval gap *is* the NFZ) and is never taken.
 - **Soft conflicts** ``c``: a transition (the hover before a move, and the move) adds the
@@ -88,7 +97,7 @@ from dtapp.kernels.occupancy import (
     move_window,
 )
 from dtapp.kernels.sfipp import ORDER_QUANTUM, RAISED, RAISED_H
-from dtapp.kernels.traffic import EXITS, TrafficIndex
+from dtapp.kernels.traffic import EXITS, LATE_MARGIN, TrafficIndex, late_entry_reach
 from dtapp.legs import (
     LegRequest,
     LegResult,
@@ -219,6 +228,39 @@ class _Traffic:
                 if t_in < t_out:
                     windows.append((t_in - d - wait, t_out - d))
         windows.sort()
+        moved = True
+        while moved:
+            moved = False
+            for lo, hi in windows:
+                if lo < x < hi:
+                    x, moved = hi, True
+        return x if x <= latest else math.inf
+
+    def next_free_departure(
+        self, here: Cell, there: Cell, g: float, hover: bool, x: float, d: float, x_max: float
+    ) -> float:
+        """The late entry: the earliest departure, from the end of the first window of
+        departures that meet some UAV and end after ``x`` (least start, then least end),
+        that lies in no such window, ``inf`` without one or after ``x_max``; each window
+        reaches ``LATE_MARGIN`` past its end. From a try that meets nobody, it waits for the
+        next traffic to pass instead of leaving first."""
+        assert self.soft is not None
+        h, h2 = self._point(here), self._point(there)
+        v = ((h2[0] - h[0]) / d, (h2[1] - h[1]) / d, (h2[2] - h[2]) / d)
+        windows: list[tuple[float, float]] = []
+        latest = x_max
+        for k in self._segments(g if hover else x, x_max + d, h, h2):
+            q0, u, a, b = self._geometry(k)
+            rho = self._rho(k)
+            if hover:
+                latest = min(latest, hover_entry(h, g, q0, u, a, b, rho))
+            window = move_window(h, v, d, q0, u, a, b, rho)
+            if window is not None and window[1] + LATE_MARGIN > x:
+                windows.append((window[0], window[1] + LATE_MARGIN))
+        if not windows:
+            return math.inf
+        windows.sort()
+        x = windows[0][1]
         moved = True
         while moved:
             moved = False
@@ -424,6 +466,20 @@ def plan_leg_reference(
             return False
         return dominated((nxt, k), min(conflicts[n], BUCKETS - 1), g2, with_open=True)
 
+    late_reach = 0.0
+    if options.late_entries and traffic.soft is not None:
+        soft = traffic.soft
+        late_reach = late_entry_reach(request.radius, float(soft.radius.max()), soft.safety_buffer)
+
+    def near_goal(c: Cell) -> bool:
+        """Whether moves into ``c`` get late entries (within ``late_reach`` of the goal)."""
+        if late_reach <= 0.0:
+            return False
+        dx = (c[0] - goal_cell[0]) * vs
+        dy = (c[1] - goal_cell[1]) * vs
+        dz = (c[2] - goal_cell[2]) * vs
+        return dx * dx + dy * dy + dz * dz <= late_reach * late_reach
+
     def relax(n: int, js: list[int]) -> None:
         c, g, i_end = cells[n], arrival[n], interval_end[n]
         hover = not math.isnan(takeoff[n])  # airborne at c (not waiting on the ground)
@@ -434,6 +490,7 @@ def plan_leg_reference(
             o = OFFSETS[j]
             nxt = (c[0] + int(o[0]), c[1] + int(o[1]), c[2] + int(o[2]))
             is_goal = nxt == goal_cell
+            late = near_goal(nxt)
             for k, (s, e) in enumerate(intervals(nxt)):
                 x = _departure(max(g, s - 0.5 * d), d, s)
                 if 0.5 * (x + (x + d)) > i_end:
@@ -445,10 +502,17 @@ def plan_leg_reference(
                     x_max = min(x_max, e - d - 0.5 * d_min)
                 tries = [x] + [t for t in ground_delays if x < t <= x_max]
                 for x_try in tries:
+                    met = None
                     if needless(n, k, x_try, d, nxt):
-                        continue
-                    met = traffic.transition(c, nxt, g, hover, x_try, d)
-                    push(n, k, e, x_try, d, met, nxt)
+                        if not late or x_try + d + h(nxt) > request.latest_arrival:
+                            continue
+                    else:
+                        met = traffic.transition(c, nxt, g, hover, x_try, d)
+                        push(n, k, e, x_try, d, met, nxt)
+                    if late and not met:
+                        x_late = traffic.next_free_departure(c, nxt, g, hover, x_try, d, x_max)
+                        if x_late <= x_max and 0.5 * (x_late + (x_late + d)) <= i_end:
+                            push(n, k, e, x_late, d, set(), nxt)
                     if not met:
                         continue
                     wait = request.goal_wait if is_goal else 0.0

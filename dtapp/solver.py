@@ -13,7 +13,12 @@ repair is accepted or rolled back by ``config.acceptance`` (see :class:`~dtapp.c
 PlanConfig`). Conflicts are recounted for the replanned UAVs only: the other UAVs' paths sit
 in a :class:`~dtapp.kernels.conflicts.ConflictIndex` (the replanned ones switched off) that
 each new path is queried against, and the index is rebuilt only after an accepted repair.
-The best plan found is kept; an interrupt (Ctrl-C) ends the run with it.
+The best plan found is kept; an interrupt (Ctrl-C) ends the run with it. A neighbourhood
+may lead with rows to be replanned first (:class:`~dtapp.repair.Led`); when it leads with
+two neighbouring handovers (the ``handovers`` heuristic), they are interleaved
+(``config.interleave_handovers``, not in the paper): the second is planned, with late
+entries, while the first shows only its outbound flight and handover, and the first's return
+is planned after it (:func:`_handover_neighbours`).
 
 **Improvement** (``config.improve`` seconds, not in the paper): once the plan is
 conflict-free, large neighbourhood search on flowtime (:mod:`dtapp.improve`), through the
@@ -35,7 +40,7 @@ from typing import Protocol
 import numpy as np
 
 from dtapp.config import PlanConfig, Priority
-from dtapp.handover_clashes import handover_clashes
+from dtapp.handover_clashes import handover_clashes, neighbouring_handovers
 from dtapp.improve import GAIN_TOL, IMPROVE_EXPANSIONS, delay_neighbourhood, pick_delayed
 from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, Segments, find_conflicts
 from dtapp.kernels.traffic import TrafficIndex
@@ -43,8 +48,15 @@ from dtapp.landmarks import hub_landmarks
 from dtapp.legs import LegRequest, SearchOptions, SearchSpace
 from dtapp.model import Scenario, Solution, Status, UavPath, lower_bound_times
 from dtapp.plugin_manager import Parts, default_parts
-from dtapp.repair import RepairState
-from dtapp.roundtrip import LegPlanner, RoundtripResult, plan_roundtrip, search_space
+from dtapp.repair import Led, RepairState
+from dtapp.roundtrip import (
+    LegPlanner,
+    RoundtripResult,
+    plan_roundtrip,
+    replan_return,
+    search_space,
+    until_handover_end,
+)
 from dtapp.segments import fleet_segments, path_segments
 from dtapp.tolerances import SEPARATION_TOL
 
@@ -88,35 +100,39 @@ class _Run:
     space: SearchSpace
     paths: dict[int, UavPath] = field(default_factory=dict)
     conflicts: dict[int, int] = field(default_factory=dict)
+    return_conflicts: dict[int, int] = field(default_factory=dict)
     rejected: dict[int, str] = field(default_factory=dict)
     expanded: int = 0
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.started
 
-    def plan_one(self, row: int, cap: int | None = None) -> UavPath | None:
+    def plan_one(
+        self, row: int, cap: int | None = None, late_entries: bool = False
+    ) -> UavPath | None:
         # Leg searches are capped so that the time limit is checked between tries: a capped
         # try that proved nothing is repeated with a 4x cap (same result as one uncapped
         # search, at most a third more work) unless its likely cost overruns the limit.
         # With ``cap``, one try of at most that many expansions (the reason says CAPPED).
+        base = replace(self.options, late_entries=True) if late_entries else self.options
         if cap is not None:
-            options = replace(self.options, max_expansions=cap)
+            options = replace(base, max_expansions=cap)
             result = plan_roundtrip(
                 self.scenario, self.space, row, options, self.leg_planner, self.soft
             )
             self.expanded += result.expanded
             return self._keep(row, result, CAPPED)
-        cap = min(FIRST_EXPANSION_CAP, self.options.max_expansions)
+        cap = min(FIRST_EXPANSION_CAP, base.max_expansions)
         while True:
             started = time.perf_counter()
-            options = replace(self.options, max_expansions=cap)
+            options = replace(base, max_expansions=cap)
             result = plan_roundtrip(
                 self.scenario, self.space, row, options, self.leg_planner, self.soft
             )
             self.expanded += result.expanded
-            if not result.stopped or cap >= self.options.max_expansions:
+            if not result.stopped or cap >= base.max_expansions:
                 break
-            cap = min(4 * cap, self.options.max_expansions)
+            cap = min(4 * cap, base.max_expansions)
             if self.elapsed() + 4 * (time.perf_counter() - started) > self.config.time_limit:
                 self.rejected[row] = "not planned within the time limit"
                 return None
@@ -128,8 +144,35 @@ class _Run:
             return None
         self.paths[row] = result.path
         self.conflicts[row] = result.conflicts
+        self.return_conflicts[row] = result.return_conflicts
         self.soft.insert(row, path_segments(result.path, row, self.scenario.grid.voxel_size))
         return result.path
+
+    def show_until_handover_end(self, row: int) -> None:
+        """Leave only ``row``'s outbound flight and handover in the soft obstacles."""
+        vs = self.scenario.grid.voxel_size
+        self.soft.insert(
+            row, path_segments(until_handover_end(self.scenario, row, self.paths[row]), row, vs)
+        )
+
+    def replan_return(self, row: int) -> None:
+        """Plan ``row``'s return leg again against the other UAVs as they are now, from the
+        end of the same handover (one try, capped as a first try is); without a new return,
+        the old one stays."""
+        vs = self.scenario.grid.voxel_size
+        self.soft.remove(row)
+        capped = replace(
+            self.options, max_expansions=min(FIRST_EXPANSION_CAP, self.options.max_expansions)
+        )
+        result = replan_return(
+            self.scenario, self.space, row, self.paths[row], capped, self.leg_planner, self.soft
+        )
+        self.expanded += result.expanded
+        if result.path is not None:
+            self.conflicts[row] += result.return_conflicts - self.return_conflicts[row]
+            self.return_conflicts[row] = result.return_conflicts
+            self.paths[row] = result.path
+        self.soft.insert(row, path_segments(self.paths[row], row, vs))
 
 
 SHARED_HUB_LOAD = 10
@@ -426,33 +469,46 @@ def _repair(
     first, each search is capped at ``IMPROVE_EXPANSIONS``, and the new paths are kept only
     if all are conflict-free and their flowtime is lower."""
     improving = delayed is not None
+    interleaved = {} if improving else _handover_neighbours(run, chosen)
     rank = {row: k for k, row in enumerate(order)}
-    chosen = sorted(set(chosen) & set(run.paths), key=rank.__getitem__)
+    lead = [r for r in chosen[: chosen.lead] if r in run.paths] if isinstance(chosen, Led) else []
+    chosen = sorted((set(chosen) & set(run.paths)) - set(lead), key=rank.__getitem__)
     if run.config.repair_order == "random":
         chosen = [chosen[int(k)] for k in run.rng.permutation(len(chosen))]
+    chosen = lead + chosen
     if delayed is not None:
         chosen = [delayed, *(r for r in chosen if r != delayed)]
     cap = IMPROVE_EXPANSIONS if improving else run.config.repair_expansions or None
+    returns_after = {second: first for first, second in interleaved.items()}
     old = {r: run.paths[r] for r in chosen}
-    old_conflicts = {r: run.conflicts[r] for r in chosen}
+    old_conflicts = {r: (run.conflicts[r], run.return_conflicts[r]) for r in chosen}
     for r in chosen:
         run.soft.remove(r)
         del run.paths[r]
+    strict = improving or run.config.acceptance == "conflict-free"
     ok = True
     for r in chosen:
-        path = run.plan_one(r, cap=cap)
+        path = run.plan_one(r, cap=cap, late_entries=r in returns_after)
         if path is None and run.rejected.get(r) == CAPPED and not improving:
             del run.rejected[r]  # kept as it was: its search ran out of expansions
             path = run.paths[r] = old[r]
-            run.conflicts[r] = old_conflicts[r]
+            run.conflicts[r], run.return_conflicts[r] = old_conflicts[r]
             run.soft.insert(r, path_segments(old[r], r, run.scenario.grid.voxel_size))
         if path is None:
             run.rejected.pop(r, None)  # it was served before: this is a failed repair only
             ok = False
             break
-        if (improving or run.config.acceptance == "conflict-free") and run.conflicts[r] > 0:
+        if strict and run.conflicts[r] > 0:
             ok = False
             break
+        if r in interleaved:
+            run.show_until_handover_end(r)
+        if r in returns_after:
+            first = returns_after[r]
+            run.replan_return(first)
+            if strict and run.conflicts[first] > 0:
+                ok = False
+                break
     new_pairs = pairs
     if ok:
         new_pairs = _recount(run, index, pairs, chosen)
@@ -467,10 +523,31 @@ def _repair(
             run.paths.pop(r, None)
         for r in chosen:
             run.paths[r] = old[r]
-            run.conflicts[r] = old_conflicts[r]
+            run.conflicts[r], run.return_conflicts[r] = old_conflicts[r]
             run.soft.insert(r, path_segments(old[r], r, run.scenario.grid.voxel_size))
         return pairs, False
     return new_pairs, True
+
+
+def _handover_neighbours(run: _Run, chosen: list[int]) -> dict[int, int]:
+    """``{first: second}`` when ``chosen`` leads with two neighbouring handovers (the
+    ``handovers`` heuristic's pick, :class:`~dtapp.repair.Led`) and
+    ``config.interleave_handovers`` is on, else empty: the second is planned between the
+    first's handover and its return, with late entries.
+
+    One of two such UAVs must leave before the other arrives; when the second's deadline
+    leaves little room, it must come in on the side away from the first as the first leaves
+    away from it. Planned one after the other, the first's return (planned with its outbound,
+    before the second exists) takes any of its equally short routes, often one that closes
+    that window; planned after the second, it keeps clear of it. The second must hover out
+    of the first's reach until the handover ends, which the search tries only with late
+    entries (:attr:`~dtapp.legs.SearchOptions.late_entries`)."""
+    if not run.config.interleave_handovers or not isinstance(chosen, Led) or chosen.lead < 2:
+        return {}
+    first, second = chosen[0], chosen[1]
+    if first not in run.paths or second not in run.paths:
+        return {}
+    return {first: second} if neighbouring_handovers(run.scenario, first, second) else {}
 
 
 def _recount(

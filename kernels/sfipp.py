@@ -29,7 +29,10 @@ Two kernels, one launch per leg either way; :meth:`CompiledSearch.plan` picks on
   is also pushed at its ``free_departure``. The stamps continue above the largest mark left
   in the index (``mark.max()``), and the kernel clears the marks and restarts at 1 near the
   i32 limit. A try is first tested against the deadline and for dominance at the node's own
-  conflict count, as the reference's ``needless``: most tries end there, uncounted.
+  conflict count, as the reference's ``needless``: most tries end there, uncounted. With
+  late entries on (``floats[_F_LATE]``, the reach), a try into a voxel that near the goal
+  that meets nobody or ended there is also pushed at ``free_departure(..., after=1)``, the
+  reference's ``next_free_departure``.
   Labels: a state touched in this search gets a *slot* (``mark[k] = (generation,
   -1 - slot)``, negative so that the no-traffic kernel never mistakes it for a stamp), and a
   slot holds per bucket ``0..3`` a row (``tslot``): the best open node's ``(g, free_until)``
@@ -143,6 +146,7 @@ _I_EXEMPT = _I_NEED + 26  # n_ex voxels
 ) = range(12)  # fmt: skip
 _F_PR = 12  # traffic grid: cell, bucket, slot mask, reach of the others, safety buffer
 _F_WEIGHT = 17  # heuristic weight of the search order (the limits use the plain heuristic)
+_F_LATE = 18  # late entries into voxels this near the goal (metres; 0: none)
 _F_DUR = 24  # 26 move durations
 _F_LM_MARGIN = _F_DUR + 26  # taken off the landmark bound
 _F_LM = _F_LM_MARGIN + 1  # the goal's distance from each landmark (dtapp.landmarks)
@@ -735,6 +739,7 @@ def _kernels() -> _Kernels:
             weight = floats[_F_WEIGHT]
             horizon = floats[_F_HORIZON]
             goal_wait = floats[_F_GOAL_WAIT]
+            late_reach = floats[_F_LATE]
             me_r = floats[_F_RADIUS]
             pr = ti.Vector([
                 floats[_F_PR], floats[_F_PR + 1], floats[_F_PR + 2], floats[_F_PR + 3],
@@ -855,6 +860,13 @@ def _kernels() -> _Kernels:
                                        ti.cast(tz, ti.f64) * vs])  # fmt: skip
                     d = floats[_F_DUR + j]
                     is_goal = tf == goal_f
+                    late = 0
+                    if late_reach > 0.0:
+                        ldx = ti.cast(tx - gx, ti.f64) * vs
+                        ldy = ti.cast(ty - gy, ti.f64) * vs
+                        ldz = ti.cast(tz - gz, ti.f64) * vs
+                        if ldx * ldx + ldy * ldy + ldz * ldz <= late_reach * late_reach:
+                            late = 1
                     ex = -1
                     for e in range(n_ex):
                         if ex < 0 and ints[_I_EXEMPT + e] == tf:
@@ -906,16 +918,23 @@ def _kernels() -> _Kernels:
                             if t_try == -ti.math.inf:
                                 t_try = xt
                             in_limits = g_try + hn <= ti.min(endurance, t_try + budget)
+                            skip = 0
                             if not is_goal and in_limits:  # noqa: SIM102
                                 if dominated_f(mark, tslot, state, ti.min(cn, BUCKETS - 1), g_try,
                                                gen, 1, seg_f, seg_i, ent, head, radius, pr,
                                                me_row, me_r, there, horizon) != 0:  # fmt: skip
-                                    continue
+                                    skip = 1
+                            if skip != 0 and late == 0:
+                                continue
                             met = 0
-                            for ph in range(2):
+                            # the earliest departure, its first free one if it meets someone,
+                            # the late entry if it meets nobody or was dropped
+                            for ph in range(3):
                                 xp = xt
                                 cnt = 0
                                 if ph == 0:
+                                    if skip != 0:
+                                        continue
                                     stamp = stamp_f(tmark, stamp, n_mark)
                                     met = fn.transition_count(
                                         seg_f, seg_i, ent, head, radius, tmark, pr, me_row, me_r,
@@ -923,15 +942,19 @@ def _kernels() -> _Kernels:
                                     )  # fmt: skip
                                     cnt = met
                                 else:
-                                    if met == 0:
-                                        break
+                                    idle = met == 0  # the wait variant: only after a meeting
+                                    if ph == 2:  # the late entry: only after none
+                                        idle = late == 0 or met != 0
+                                    if idle:
+                                        continue
                                     xp = fn.free_departure(
                                         seg_f, seg_i, ent, head, radius, pr, me_row, me_r, here,
                                         there, g, hover, xt, d, x_max,
-                                        ti.select(is_goal, goal_wait, 0.0), win,
+                                        ti.select(is_goal and ph == 1, goal_wait, 0.0), win,
+                                        ph - 1,
                                     )  # fmt: skip
                                     if not (xp <= x_max and 0.5 * (xp + (xp + d)) <= i_end):
-                                        break
+                                        continue
                                     stamp = stamp_f(tmark, stamp, n_mark)
                                 # push the node departing at xp with cnt newly met UAVs
                                 g2 = xp + d
@@ -1216,6 +1239,7 @@ class CompiledSearch:
         goal_wait: float = 0.0,
         max_traffic_wait: float = 120.0,
         heuristic_weight: float = 1.0,
+        late_reach: float = 0.0,
         landmarks: NDArray[np.float64] | None = None,
         goal_landmarks: NDArray[np.float64] | None = None,
         landmark_margin: float = 0.0,
@@ -1269,6 +1293,7 @@ class CompiledSearch:
         floats = np.zeros(_F_LEN, np.float64)
         floats[_F_DEPART] = depart
         floats[_F_WEIGHT] = heuristic_weight
+        floats[_F_LATE] = late_reach
         floats[_F_VS] = self.voxel_size
         floats[_F_SPEED] = speed
         floats[_F_DMIN] = self.voxel_size / speed

@@ -44,6 +44,18 @@ EXITS = 8
 """Most ground take-off candidates one query returns (the earliest)."""
 _CELL_LIMIT = float(1 << 30)
 PLAN_MARGIN_K = PLAN_MARGIN
+LATE_MARGIN = 1e-3
+"""Seconds a late entry (``SearchOptions.late_entries``) departs after the instant the
+traffic it waits for is out of reach: the UAV it let pass then has every way of leaving
+that opens the gap, and none that float noise closes."""
+LATE_MARGIN_K = LATE_MARGIN
+
+
+def late_entry_reach(radius: float, largest_radius: float, safety_buffer: float) -> float:
+    """Metres from the goal within which a move's late entry is tried: twice the largest
+    separation from anyone. A neighbour handing over within its separation of the goal
+    blocks the voxels within its separation of its own delivery, and no farther."""
+    return 2.0 * (radius + largest_radius + safety_buffer)
 
 
 @dataclass(frozen=True)
@@ -606,10 +618,22 @@ def _build_funcs() -> Any:
                 break
         return until
 
+    def first_window(win: F64_2, n: int) -> Any:
+        # the window of least start among the first n, then of least end: (start, end)
+        lo = inf
+        hi = inf
+        for i in range(n):
+            if win[i, 0] < lo or (win[i, 0] == lo and win[i, 1] < hi):
+                lo = win[i, 0]
+                hi = win[i, 1]
+        return ti.Vector([lo, hi])
+
+    first_window_f = compile_kernel(first_window, "func")
+
     def free_departure(
         seg_f: F64_2, seg_i: I32_2, ent: I32_2, head: I32_1, radius: F64_1, pr: Any,
         me_row: int, me_r: float, h: Any, h2: Any, g: float, hover: int, x0: float, d: float,
-        x_max: float, wait: float, win: F64_2,
+        x_max: float, wait: float, win: F64_2, after: int,
     ) -> Any:  # fmt: skip
         # earliest departure in [x0, x_max] whose transition (and, with wait > 0, the hover
         # of wait seconds at h2 on arrival) meets nobody, else inf. Each segment blocks an
@@ -617,6 +641,10 @@ def _build_funcs() -> Any:
         # The time buckets are walked in order: a segment starting at a or later blocks no
         # departure before a - d - wait, so the walk stops as soon as x lies before that
         # bound for the segments still to come (the answer is then final).
+        # With after != 0 (a late entry): every window reaches LATE_MARGIN past its end, and
+        # x starts at the end of the first one not wholly before x0 (least start, then least
+        # end; inf without one); it is final once its start lies before the bound of the
+        # segments to come.
         t_lo = ti.select(hover != 0, g, x0)
         t_hi = x_max + d + wait
         reach = me_r + pr[3] + PLAN_MARGIN_K
@@ -626,10 +654,12 @@ def _build_funcs() -> Any:
         n = 0
         overflow = 0
         x = x0
+        margin = ti.select(after != 0, LATE_MARGIN_K, 0.0)
         qt = cell_f(t_lo, pr[1])
         qx = cell_f(ti.min(h[0], h2[0]) - reach, pr[0])
         qy = cell_f(ti.min(h[1], h2[1]) - reach, pr[0])
-        for tb in range(qt, cell_f(t_hi, pr[1]) + 1):
+        last = cell_f(t_hi, pr[1])
+        for tb in range(qt, last + 1):
             for cx in range(qx, cell_f(ti.max(h[0], h2[0]) + reach, pr[0]) + 1):
                 for cy in range(qy, cell_f(ti.max(h[1], h2[1]) + reach, pr[0]) + 1):
                     e = head[slot_f(tb, cx, cy, mask)]
@@ -649,7 +679,7 @@ def _build_funcs() -> Any:
                             for pick in ti.static(range(2)):
                                 ok = 0
                                 lo_w = w[1]
-                                hi_w = w[2]
+                                hi_w = w[2] + margin
                                 if ti.static(pick == 0):  # noqa: SIM102 (static branch)
                                     if w[0] != 0.0:
                                         ok = 1
@@ -668,17 +698,24 @@ def _build_funcs() -> Any:
                                     else:
                                         overflow = 1
                         e = ent[e, 1]
-            moved = 1
-            while moved != 0:
-                moved = 0
-                for i in range(n):
-                    if win[i, 0] < x and x < win[i, 1]:
-                        x = win[i, 1]
-                        moved = 1
-            if overflow != 0 or x > x_max or x < later_f(tb, pr[1]) - d - wait:
+            bound = later_f(tb, pr[1]) - d - wait
+            if after != 0:
+                first = first_window_f(win, n)
+                if (first[0] < bound or tb == last) and first[0] < inf:
+                    x = first[1]
+                    after = 0
+            if after == 0:
+                moved = 1
+                while moved != 0:
+                    moved = 0
+                    for i in range(n):
+                        if win[i, 0] < x and x < win[i, 1]:
+                            x = win[i, 1]
+                            moved = 1
+            if overflow != 0 or x > x_max or (after == 0 and x < bound):
                 break
         result = inf
-        if overflow == 0 and x <= x_max and x <= latest:
+        if overflow == 0 and after == 0 and x <= x_max and x <= latest:
             result = x
         return result
 
@@ -834,7 +871,8 @@ def _kernels() -> _Kernels:
         exo: F64_1, stamp0: int, n: int,
     ) -> None:  # fmt: skip
         # test hook: case rows = h(3) h2(3) g hover x d x_max horizon wait
-        # out rows = transition count, free departure, free until, hover count, n exits, exits
+        # out rows = transition count, free departure, free until, hover count, n exits, exits,
+        # late entry
         ti.loop_config(serialize=True)
         for i in range(n):
             pr = ti.Vector([pr_in[0], pr_in[1], pr_in[2], pr_in[3], pr_in[4]])
@@ -849,7 +887,10 @@ def _kernels() -> _Kernels:
                                             stamp0 + 2 * i)  # fmt: skip
             out[i, 1] = fn.free_departure(seg_f, seg_i, ent, head, radius, pr, me_row, me_r, h,
                                           h2, g, hover, x, d, cases[i, 10], cases[i, 12],
-                                          win)  # fmt: skip
+                                          win, 0)  # fmt: skip
+            out[i, 5 + EXITS] = fn.free_departure(seg_f, seg_i, ent, head, radius, pr, me_row,
+                                                  me_r, h, h2, g, hover, x, d, cases[i, 10],
+                                                  0.0, win, 1)  # fmt: skip
             out[i, 2] = fn.free_until(seg_f, seg_i, ent, head, radius, pr, me_row, me_r, h, g,
                                       g + cases[i, 11])  # fmt: skip
             out[i, 3] = fn.hover_count(seg_f, seg_i, ent, head, radius, mark, pr, me_row, me_r,
@@ -882,7 +923,7 @@ def probe_queries(
 ) -> NDArray[np.float64]:
     """Run the Taichi queries on rows of cases (for tests against the NumPy reference)."""
     cases = np.ascontiguousarray(cases, np.float64)
-    out = np.zeros((len(cases), 5 + EXITS), np.float64)
+    out = np.zeros((len(cases), 6 + EXITS), np.float64)
     if len(cases) == 0:
         return out
     cell, bucket, mask, reach = index.params()

@@ -12,6 +12,17 @@
   drawn with probability proportional to its weight; after the iteration, the weight of the
   one drawn moves towards the number of conflicting pairs its repair removed (MAPF-LNS2's
   adaptive LNS, the paper's suggested future work, Sec. 6).
+- ``handovers`` (default): ``collision-graph``, except that while some conflicting pair are
+  neighbouring handovers (deliveries closer than their separation, one must leave before
+  the other arrives), every other iteration takes such a pair instead: the one with the
+  earlier deadline first, then the other (planned between the first's handover and its
+  return, with late entries: :func:`dtapp.solver._handover_neighbours`), then the UAVs
+  that pass nearest their deliveries from the earlier take-off to the later deadline and
+  handover, up to ``N``. Those two can usually both be served only if the second comes in
+  on the side away from the first just as the first leaves away from it, and the places
+  where the second waits and its way in must be free of the others: the repair has to
+  replan all of them, the pair first, which random walks and a random order hardly ever do.
+  With no such pair in conflict it is ``collision-graph`` exactly (the same random draws).
 - ``blockers``: a conflicting UAV, the UAVs it conflicts with, and the UAVs in the way of its
   free flight (its roundtrip planned as if alone), then of theirs, up to ``N``. A UAV whose
   deadline leaves no room for waiting is served only if what blocks its best path moves;
@@ -26,10 +37,11 @@ from collections.abc import Callable
 
 import numpy as np
 
+from dtapp.handover_clashes import neighbouring_handovers
 from dtapp.hookspecs import hookimpl
 from dtapp.pruning import OFFSETS
 from dtapp.registry import Registry
-from dtapp.repair import Neighbourhood, RepairState
+from dtapp.repair import Led, Neighbourhood, RepairState
 
 WALKS = 20
 """Random walks tried per missing UAV before the growth stops."""
@@ -126,6 +138,47 @@ def blockers(state: RepairState, size: int, rng: np.random.Generator) -> list[in
     return sorted(chosen)
 
 
+HANDOVER_REACH = 2
+"""Voxel diagonals beyond the separation within which ``handovers`` takes the UAVs passing
+a pair's deliveries: the second's waiting places and its way in lie within two moves."""
+
+
+def handovers(state: RepairState, size: int, rng: np.random.Generator) -> list[int]:
+    s = state.scenario
+    pairs = [p for p in sorted(state.first_conflict) if neighbouring_handovers(s, *p)]
+    if not pairs or rng.random() < 0.5:
+        return collision_graph(state, size, rng)
+    fleet, vs = s.fleet, s.grid.voxel_size
+    a, b = pairs[int(rng.integers(0, len(pairs)))]
+    first, second = sorted((a, b), key=lambda r: (float(fleet.deadline[r]), r))
+    lead = [first, second]
+    if size <= 2:
+        return Led(lead[:size], min(size, 2))
+    t_lo = float(min(state.paths[first].times[0], state.paths[second].times[0]))
+    t_hi = max(_handover_end(state, r) for r in lead)
+    gaps: dict[int, float] = {}
+    for r in lead:
+        rows, least = state.closest_approach(fleet.delivery[r] * vs, t_lo, t_hi)
+        sep = fleet.radius[rows] + fleet.radius[r] + s.safety_buffer
+        for row, gap in zip(rows.tolist(), (least - sep).tolist(), strict=True):
+            gaps[row] = min(gap, gaps.get(row, np.inf))
+    reach = HANDOVER_REACH * float(np.sqrt(2.0)) * vs
+    near = sorted((g, row) for row, g in gaps.items() if row not in lead and g <= reach)
+    return Led(lead + [row for _, row in near[: size - 2]], 2)
+
+
+def _handover_end(state: RepairState, row: int) -> float:
+    """The latest end of ``row``'s handover: its deadline (else its planned arrival) plus
+    the wait."""
+    fleet = state.scenario.fleet
+    arrive = float(fleet.deadline[row])
+    if not np.isfinite(arrive):
+        path = state.paths[row]
+        at = np.all(path.cells == fleet.delivery[row], axis=1)
+        arrive = float(path.times[int(np.argmax(at))])
+    return arrive + float(fleet.wait[row])
+
+
 ADAPTIVE_ARMS = ("collision-graph", "blockers", "conflict-site")
 REACTION = 0.1
 """How far an arm's weight moves towards its last reward (MAPF-LNS2's reaction factor)."""
@@ -175,6 +228,12 @@ def dtapp_register_neighbourhoods(registry: Registry) -> None:
         "MAPF-LNS2's adaptive choice among collision-graph, blockers and conflict-site",
     )
     registry.add(
+        "handovers",
+        _factory(handovers),
+        "collision-graph, and every other time a conflicting pair of neighbouring handovers "
+        "with the UAVs passing their deliveries, the pair first",
+    )
+    registry.add(
         "blockers",
         _factory(blockers),
         "a conflicting UAV, its partners and the UAVs in the way of their free flights",
@@ -187,4 +246,11 @@ _ARMS: dict[str, Neighbourhood] = {
     "conflict-site": conflict_site,
 }
 
-__all__ = ["Adaptive", "blockers", "collision_graph", "conflict_site", "random_neighbourhood"]
+__all__ = [
+    "Adaptive",
+    "blockers",
+    "collision_graph",
+    "conflict_site",
+    "handovers",
+    "random_neighbourhood",
+]

@@ -14,12 +14,12 @@ from dtapp.config import PlanConfig
 from dtapp.model import Scenario, UavPath
 from dtapp.plugin_manager import collect_parts, get_plugin_manager
 from dtapp.plugins import neighbourhoods as nb
-from dtapp.repair import RepairState
+from dtapp.repair import Led, RepairState
 from dtapp.solver import solve_iicr
 from tests import builders as b
 
 REF = PlanConfig(planner="sfipp-st-reference", max_traffic_wait=40.0, time_limit=20.0)
-BUILTIN = ["collision-graph", "random", "conflict-site", "blockers", "adaptive"]
+BUILTIN = ["collision-graph", "random", "conflict-site", "blockers", "adaptive", "handovers"]
 
 
 def crossing_in_the_way() -> Scenario:
@@ -143,3 +143,60 @@ def test_positions_at_interpolate_each_airborne_path() -> None:
         got_rows, got_points = state.positions_at(t)
         assert got_rows.tolist() == rows, t
         np.testing.assert_allclose(got_points, np.array(points).reshape(-1, 3) * vs)
+
+
+def test_handovers_replans_the_pair_first_then_the_traffic_at_their_deliveries() -> None:
+    s = crossing_in_the_way()
+    x, a, c = (s.fleet.ids.index(u) for u in "XAB")
+    calls: list[tuple[RepairState, list[int]]] = []
+    config = dataclasses.replace(REF, neighbourhood="spy-handovers", max_iterations=20, seed=0)
+    solution = solve_iicr(s, config, spied("handovers", calls))
+    led = [chosen for _, chosen in calls if isinstance(chosen, Led)]
+    assert led, "no pair of neighbouring handovers was taken"
+    for chosen in led:
+        # A hands over first (deadline 12 s against 12.8 s); X passes B's delivery meanwhile
+        assert chosen.lead == 2 and chosen[:2] == [a, c] and x in chosen[2:]
+    assert solution.status == "solved" and validate(s, solution).valid
+
+
+def test_handovers_is_the_collision_graph_without_neighbouring_handovers() -> None:
+    s = crossing_in_the_way()
+    x, a, c = (s.fleet.ids.index(u) for u in "XAB")
+    calls: list[tuple[RepairState, list[int]]] = []
+    solve_iicr(s, dataclasses.replace(REF, neighbourhood="spy-handovers", max_iterations=1),
+               spied("handovers", calls))  # fmt: skip
+    paths = calls[0][0].paths
+    conflict = (3.0, np.zeros(3))
+    apart = RepairState(s, paths, {x: {a}, a: {x}}, {(x, a): conflict})  # 4 m apart
+    close = RepairState(s, paths, {a: {c}, c: {a}}, {(a, c): conflict})
+    for k in range(8):
+        got = nb.handovers(apart, 3, np.random.default_rng(k))
+        assert not isinstance(got, Led)
+        assert got == nb.collision_graph(apart, 3, np.random.default_rng(k))
+        assert nb.handovers(close, 2, np.random.default_rng(k))[:2] in ([a, c], [a], [c])
+
+
+def test_closest_approach_is_the_least_distance_over_the_window() -> None:
+    s = crossing_in_the_way()
+    paths = {
+        0: UavPath("X", np.array([[4, 0, 0], [4, 4, 0], [4, 4, 0], [8, 4, 0]]), np.array(
+            [1.0, 5.0, 7.0, 9.0]
+        )),
+        2: UavPath("B", np.array([[13, 4, 0], [9, 4, 0]]), np.array([2.0, 6.0])),
+    }  # fmt: skip
+    state = RepairState(s, paths, {})
+    point = np.array([6.0, 4.0, 0.0]) * s.grid.voxel_size
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        t_lo = float(rng.uniform(0, 10))
+        t_hi = t_lo + float(rng.uniform(0, 4))
+        rows, least = state.closest_approach(point, t_lo, t_hi)
+        expect = {}
+        for row, path in paths.items():
+            ts = np.linspace(max(t_lo, path.times[0]), min(t_hi, path.times[-1]), 4001)
+            if path.times[0] > t_hi or path.times[-1] < t_lo:
+                continue
+            at = np.stack([np.interp(ts, path.times, path.cells[:, k]) for k in range(3)], 1)
+            expect[row] = float(np.linalg.norm(at * s.grid.voxel_size - point, axis=1).min())
+        assert rows.tolist() == sorted(expect), (t_lo, t_hi)
+        np.testing.assert_allclose(least, [expect[r] for r in sorted(expect)], atol=2e-3)

@@ -383,6 +383,7 @@ def test_agrees_with_the_reference_with_traffic() -> None:
     seen: Counter[str] = Counter()
     for seed in range(24):
         s, options = traffic_scenario(seed)
+        options = dataclasses.replace(options, late_entries=seed % 3 == 2)
         space = search_space(s)
         soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
 
@@ -402,6 +403,7 @@ def test_agrees_with_the_reference_with_traffic() -> None:
             seen["conflicts"] += int(reference.conflicts > 0)
             seen["handover"] += int(request.goal_wait > 0)
             seen["airborne"] += int(not request.on_ground)
+            seen["late entries"] += int(options.late_entries)
             if reference.found and request.on_ground:
                 seen["ground delay"] += int(reference.times[0] > request.depart)
             return reference
@@ -463,6 +465,7 @@ def test_random_legs_against_traffic_agree() -> None:
                 max_traffic_wait=float(rng.choice([10.0, 30.0])),
                 heuristic_weight=1.5 if i % 3 == 1 else 1.0,
                 landmarks=landmark_table(space, [goal, tuple(s.fleet.hub[0])], i),
+                late_entries=i % 2 == 1,
             )
             me = int(rng.integers(-1, len(s.fleet)))
             what = f"seed {seed}, request {i}: {request}, row {me}"

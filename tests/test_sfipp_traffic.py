@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -9,12 +10,13 @@ import pytest
 
 from dtapp import parse_scenario, validate
 from dtapp.kernels.occupancy import SoftObstacles
-from dtapp.kernels.traffic import TrafficIndex
+from dtapp.kernels.traffic import LATE_MARGIN, TrafficIndex
 from dtapp.legs import SearchOptions
 from dtapp.model import Scenario, Solution, UavPath
 from dtapp.plugins.pruning import directional, no_pruning
-from dtapp.roundtrip import plan_roundtrip, search_space
+from dtapp.roundtrip import plan_roundtrip, search_space, until_handover_end
 from dtapp.segments import path_segments
+from dtapp.sfipp import plan_leg_kernel
 from dtapp.sfipp_reference import plan_leg_reference
 from tests import builders as b
 
@@ -188,3 +190,37 @@ def test_reference_answers_the_same_from_the_compiled_index() -> None:
     assert np.array_equal(from_soft.path.cells, from_index.path.cells)
     assert np.array_equal(from_soft.path.times, from_index.path.times)
     assert (from_soft.conflicts, from_soft.expanded) == (from_index.conflicts, from_index.expanded)
+
+
+def neighbouring_deliveries() -> Scenario:
+    """A corridor: ``A`` (2 m/s from x = 0 at 5 s) hands over at x = 5 from 7.5 s to
+    13.5 s; ``B`` (1 m/s from x = 13 at 1 s) delivers at x = 6, 1 m away, with the
+    separation 2.5 m and a deadline of 15.1 s. Only one plan serves ``B``: fly to x = 8
+    (reached at 6 s, 2.5 m from ``A``'s handover and more), hover there until 13 s, then
+    fly in as ``A`` leaves, arriving at 15 s."""
+    a = b.uav("A", hub=(0, 0, 0), delivery=(5, 0, 0), t_init=5.0, speed=2.0, radius=1.0)
+    a.update(wait=6.0, deadline=8.0)
+    c = b.uav("B", hub=(13, 0, 0), delivery=(6, 0, 0), radius=1.0, wait=2.0)
+    c["deadline"] = 15.1
+    return parse_scenario(b.scenario([a, c], shape=(14, 1, 1), safety_buffer=0.5))
+
+
+@pytest.mark.parametrize("planner", [plan_leg_reference, plan_leg_kernel])
+def test_a_late_entry_waits_out_a_neighbours_handover(planner: Any) -> None:
+    s = neighbouring_deliveries()
+    space = search_space(s)
+    first = plan_roundtrip(s, space, 0, NONE, planner)
+    assert first.path is not None
+    soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
+    soft.insert(0, path_segments(until_handover_end(s, 0, first.path), 0, 1.0))
+    search = replace(NONE, window_takeoff=False)  # the search alone, no delayed take-off
+    plain = plan_roundtrip(s, space, 1, search, planner, soft)
+    # B reaches x = 8 and 7 before A comes near; a later arrival at x = 8 is dominated by
+    # that one, which could hover there, and hovering at x = 7 meets A: no wait is tried
+    assert plain.path is not None and plain.conflicts > 0
+    late = plan_roundtrip(s, space, 1, replace(search, late_entries=True), planner, soft)
+    assert late.path is not None and late.conflicts == 0
+    times, xs = late.path.times, late.path.cells[:, 0]
+    k = int(np.argmax(xs == 6))  # the arrival
+    assert xs[k - 2] == 8 and times[k - 2] == pytest.approx(13.0 + LATE_MARGIN)
+    assert times[k] == pytest.approx(15.0 + LATE_MARGIN) and times[k] <= 15.1

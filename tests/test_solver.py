@@ -326,3 +326,29 @@ def test_a_takeoff_into_traffic_waits_for_the_hubs_clear_window(planner: str) ->
     # p flies off at 1 m/s: 0.3 s later it is 1.3 m (r_p + r_u + buffer) from u's hub
     assert waiting.uav == "u" and waiting.times[0] == pytest.approx(leaves + 0.3, abs=1e-5)
     assert solution.stats["takeoff_delay"]["max"] > 25.0
+
+
+def leave_away_from_the_neighbour() -> Scenario:
+    """``A`` (deadline 6 s) must hand over first, from about 5 s to 11 s at (6, 2); ``B``'s
+    delivery is 1 m east of it (separation 2.5 m) and its deadline of 13 s leaves room
+    only if ``B`` comes in from the east as ``A`` leaves west. ``A``'s hub lies north-east:
+    every shortest return starts towards ``B``, so ``A`` must take a longer one, which it
+    does only if its return is planned after ``B``."""
+    a = b.uav("A", hub=(11, 8, 0), delivery=(6, 2, 0), speed=2.0, radius=1.0, wait=6.0)
+    a["deadline"] = 6.0
+    c = b.uav("B", hub=(13, 2, 0), delivery=(7, 2, 0), radius=1.0, wait=2.0, deadline=13.0)
+    return parse_scenario(b.scenario([a, c], shape=(14, 10, 1), safety_buffer=0.5))
+
+
+@pytest.mark.parametrize("planner", ["sfipp-st", "sfipp-st-reference"])
+def test_neighbouring_handovers_are_planned_between_the_first_ones_legs(planner: str) -> None:
+    s = leave_away_from_the_neighbour()
+    config = PlanConfig(planner=planner, max_iterations=12, time_limit=60.0)
+    apart = plan(s, dataclasses.replace(config, interleave_handovers=False))
+    assert apart.status == "failed" and apart.stats["conflicts"] == 1
+    together = plan(s, config)
+    assert together.status == "solved", together.stats["conflicts_history"]
+    assert validate(s, together).valid
+    first = together.paths[0]
+    leaves = int(np.flatnonzero(np.all(first.cells == [6, 2, 0], axis=1))[-1])
+    assert first.cells[leaves + 1][0] < 6  # away from B, not towards its own hub
