@@ -33,8 +33,10 @@ Decisions:
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,6 +62,81 @@ def neighbouring_handovers(scenario: Scenario, a: int, b: int) -> bool:
         return False
     gap = float(np.linalg.norm((fleet.delivery[a] - fleet.delivery[b]) * scenario.grid.voxel_size))
     return gap < float(fleet.radius[a] + fleet.radius[b] + scenario.safety_buffer)
+
+
+ORDER_GROUP = 5
+"""Most neighbouring handovers whose orders :func:`handover_order` enumerates."""
+
+
+def neighbouring_group(scenario: Scenario, seed: int, among: Sequence[int]) -> list[int]:
+    """``seed`` and the rows of ``among`` linked to it by chains of neighbouring handovers
+    whose handovers may overlap in time (from the earliest arrival by the octile bound to
+    the deadline plus the wait), nearest links first, at most :data:`ORDER_GROUP`."""
+    fleet = scenario.fleet
+    rows = np.asarray(sorted(set(among) | {seed}), np.int64)
+    opens = _earliest_arrivals(scenario, rows)
+    closes = fleet.deadline[rows] + fleet.wait[rows]
+    where = {int(r): k for k, r in enumerate(rows)}
+    group, todo = [seed], [seed]
+    while todo and len(group) < ORDER_GROUP:
+        k = where[todo.pop(0)]
+        overlap = (opens <= closes[k]) & (closes >= opens[k])
+        offsets = (fleet.delivery[rows] - fleet.delivery[rows[k]]).astype(np.float64)
+        gaps = np.linalg.norm(offsets, axis=1)
+        for m in np.argsort(gaps, kind="stable").tolist():
+            row = int(rows[m])
+            if len(group) >= ORDER_GROUP:
+                break
+            if overlap[m] and row not in group and neighbouring_handovers(scenario, rows[k], row):
+                group.append(row)
+                todo.append(row)
+    return group
+
+
+def handover_order(scenario: Scenario, rows: Sequence[int]) -> list[int]:
+    """The order in which the neighbouring handovers ``rows`` (at most :data:`ORDER_GROUP`)
+    should hand over: of all orders, the one that leaves the most slack to the tightest
+    deadline, each UAV arriving at its earliest by the octile bound or, if later, once every
+    neighbour before it has handed over and cleared (the bound of the module docstring);
+    ties: the earlier deadlines first. A guide for the repair, not a proof: the bounds
+    ignore obstacles."""
+    fleet = scenario.fleet
+    vs = scenario.grid.voxel_size
+    by_deadline = sorted(rows, key=lambda r: (float(fleet.deadline[r]), r))[:ORDER_GROUP]
+    bounds = _earliest_arrivals(scenario, by_deadline).tolist()
+    earliest = dict(zip(by_deadline, bounds, strict=True))
+    home = {r: float(np.linalg.norm((fleet.delivery[r] - fleet.hub[r]) * vs)) for r in by_deadline}
+    best: tuple[int, ...] = ()
+    best_slack = -np.inf
+    for order in itertools.permutations(by_deadline):
+        arrive: dict[int, float] = {}
+        slack = np.inf
+        for j in order:
+            a = earliest[j]
+            for i, at in arrive.items():
+                if not neighbouring_handovers(scenario, i, j):
+                    continue
+                gap = float(np.linalg.norm((fleet.delivery[i] - fleet.delivery[j]) * vs))
+                need = float(fleet.radius[i] + fleet.radius[j] + scenario.safety_buffer) - gap
+                clear = max(
+                    min(need, home[j]) / float(fleet.speed[j]),
+                    min(need, home[i]) / float(fleet.speed[i]),
+                )
+                a = max(a, at + float(fleet.wait[i]) + clear)
+            arrive[j] = a
+            slack = min(slack, float(fleet.deadline[j]) - a)
+        if slack > best_slack:
+            best, best_slack = order, slack
+    return [int(r) for r in best]
+
+
+def _earliest_arrivals(scenario: Scenario, rows: Sequence[int] | NDArray[np.int64]) -> Any:
+    """Lower bounds of the rows' arrivals at their deliveries: take-off at ``t_init`` and
+    the octile distance, obstacles ignored."""
+    fleet = scenario.fleet
+    rows = np.asarray(rows, np.int64)
+    flight = octile3d(fleet.hub[rows], fleet.delivery[rows]) * scenario.grid.voxel_size
+    return fleet.t_init[rows] + flight / fleet.speed[rows]
 
 
 @dataclass(frozen=True)

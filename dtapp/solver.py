@@ -32,6 +32,7 @@ conflict-free path is found whenever one exists within the limits).
 from __future__ import annotations
 
 import functools
+import itertools
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
@@ -530,10 +531,10 @@ def _repair(
 
 
 def _handover_neighbours(run: _Run, chosen: list[int]) -> dict[int, int]:
-    """``{first: second}`` when ``chosen`` leads with two neighbouring handovers (the
-    ``handovers`` heuristic's pick, :class:`~dtapp.repair.Led`) and
-    ``config.interleave_handovers`` is on, else empty: the second is planned between the
-    first's handover and its return, with late entries.
+    """``{first: second}`` for each two consecutive rows ``chosen`` leads with (the
+    ``handovers`` heuristic's pick, :class:`~dtapp.repair.Led`) that are neighbouring
+    handovers, when ``config.interleave_handovers`` is on: the second is planned between the
+    first's handover and its return, with late entries (a chain of them in turn).
 
     One of two such UAVs must leave before the other arrives; when the second's deadline
     leaves little room, it must come in on the side away from the first as the first leaves
@@ -542,12 +543,14 @@ def _handover_neighbours(run: _Run, chosen: list[int]) -> dict[int, int]:
     that window; planned after the second, it keeps clear of it. The second must hover out
     of the first's reach until the handover ends, which the search tries only with late
     entries (:attr:`~dtapp.legs.SearchOptions.late_entries`)."""
-    if not run.config.interleave_handovers or not isinstance(chosen, Led) or chosen.lead < 2:
+    if not run.config.interleave_handovers or not isinstance(chosen, Led):
         return {}
-    first, second = chosen[0], chosen[1]
-    if first not in run.paths or second not in run.paths:
-        return {}
-    return {first: second} if neighbouring_handovers(run.scenario, first, second) else {}
+    lead = [r for r in chosen[: chosen.lead] if r in run.paths]
+    return {
+        first: second
+        for first, second in itertools.pairwise(lead)
+        if neighbouring_handovers(run.scenario, first, second)
+    }
 
 
 def _recount(

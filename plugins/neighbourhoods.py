@@ -14,14 +14,18 @@
   adaptive LNS, the paper's suggested future work, Sec. 6).
 - ``handovers`` (default): ``collision-graph``, except that while some conflicting pair are
   neighbouring handovers (deliveries closer than their separation, one must leave before
-  the other arrives), every other iteration takes such a pair instead: the one with the
-  earlier deadline first, then the other (planned between the first's handover and its
-  return, with late entries: :func:`dtapp.solver._handover_neighbours`), then the UAVs
-  that pass nearest their deliveries from the earlier take-off to the later deadline and
-  handover, up to ``N``. Those two can usually both be served only if the second comes in
-  on the side away from the first just as the first leaves away from it, and the places
-  where the second waits and its way in must be free of the others: the repair has to
-  replan all of them, the pair first, which random walks and a random order hardly ever do.
+  the other arrives), every other iteration takes such a pair instead, with every UAV
+  linked to it by neighbouring handovers that may overlap in time
+  (:func:`~dtapp.handover_clashes.neighbouring_group`), in the order that leaves the most
+  slack (:func:`~dtapp.handover_clashes.handover_order`); each is planned between the
+  handover and the return of the one before it, with late entries
+  (:func:`dtapp.solver._handover_neighbours`). Then come the UAVs in the way of their free
+  flights (as ``blockers``), then those that pass nearest their deliveries from the first
+  take-off to the last deadline and handover, up to ``N``. Such UAVs can usually all be
+  served only if each arrives about as early as it can, comes in on the side away from
+  the one before just as that one leaves away from it, and finds its waiting place and way
+  in free of the others: the repair has to replan all of them, the group first in the
+  right order, which random walks and a random order hardly ever do.
   With no such pair in conflict it is ``collision-graph`` exactly (the same random draws).
 - ``blockers``: a conflicting UAV, the UAVs it conflicts with, and the UAVs in the way of its
   free flight (its roundtrip planned as if alone), then of theirs, up to ``N``. A UAV whose
@@ -37,7 +41,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dtapp.handover_clashes import neighbouring_handovers
+from dtapp.handover_clashes import handover_order, neighbouring_group, neighbouring_handovers
 from dtapp.hookspecs import hookimpl
 from dtapp.pruning import OFFSETS
 from dtapp.registry import Registry
@@ -149,12 +153,9 @@ def handovers(state: RepairState, size: int, rng: np.random.Generator) -> list[i
     if not pairs or rng.random() < 0.5:
         return collision_graph(state, size, rng)
     fleet, vs = s.fleet, s.grid.voxel_size
-    a, b = pairs[int(rng.integers(0, len(pairs)))]
-    first, second = sorted((a, b), key=lambda r: (float(fleet.deadline[r]), r))
-    lead = [first, second]
-    if size <= 2:
-        return Led(lead[:size], min(size, 2))
-    t_lo = float(min(state.paths[first].times[0], state.paths[second].times[0]))
+    a, _ = pairs[int(rng.integers(0, len(pairs)))]
+    lead = handover_order(s, neighbouring_group(s, a, sorted(state.paths)))[:size]
+    t_lo = float(min(state.paths[r].times[0] for r in lead))
     t_hi = max(_handover_end(state, r) for r in lead)
     gaps: dict[int, float] = {}
     for r in lead:
@@ -163,8 +164,12 @@ def handovers(state: RepairState, size: int, rng: np.random.Generator) -> list[i
         for row, gap in zip(rows.tolist(), (least - sep).tolist(), strict=True):
             gaps[row] = min(gap, gaps.get(row, np.inf))
     reach = HANDOVER_REACH * float(np.sqrt(2.0)) * vs
-    near = sorted((g, row) for row, g in gaps.items() if row not in lead and g <= reach)
-    return Led(lead + [row for _, row in near[: size - 2]], 2)
+    near = [row for g, row in sorted((g, row) for row, g in gaps.items() if g <= reach)]
+    rest: list[int] = []
+    for row in [*(b for r in lead for b in state.blockers(r)), *near]:
+        if row not in lead and row not in rest:
+            rest.append(row)
+    return Led(lead + rest[: size - len(lead)], len(lead))
 
 
 def _handover_end(state: RepairState, row: int) -> float:

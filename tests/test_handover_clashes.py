@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dtapp import parse_scenario, validate
-from dtapp.handover_clashes import _Flights, handover_clashes
+from dtapp.handover_clashes import _Flights, handover_clashes, handover_order, neighbouring_group
 from dtapp.kernels.distance_field import distance_field
 from dtapp.landmarks import hub_landmarks
 from dtapp.model import Scenario
@@ -129,3 +129,33 @@ def test_flight_queries_agree_with_the_full_distance_field(corner_cutting: bool)
             continue
         assert flights.within(row, exact + 1e-9)
         assert not flights.within(row, exact - 1e-6)
+
+
+def three_neighbours() -> Scenario:
+    """Three deliveries within 1.5 m (the separation) of each other: the three handovers (5 s
+    each) must follow one another. ``Q`` (deadline 19 s) can be there at 17 s at the
+    earliest, ``P`` at 11 s and ``R`` at 13 s. By deadline (``Q``, ``R`` 25 s, ``P`` 26 s),
+    ``P`` would arrive at 28 s; only ``P``, ``Q``, ``R`` serves all three (``R`` at 22.5 s)."""
+    p = b.uav("P", hub=(0, 5, 0), delivery=(10, 5, 0), radius=0.6, wait=5.0, deadline=26.0)
+    q = b.uav("Q", hub=(11, 0, 0), delivery=(11, 5, 0), t_init=12.0, radius=0.6, wait=5.0)
+    q["deadline"] = 19.0
+    r = b.uav("R", hub=(20, 6, 0), delivery=(11, 6, 0), t_init=4.0, radius=0.6, wait=5.0)
+    r["deadline"] = 25.0
+    other = b.uav("far", hub=(0, 0, 0), delivery=(20, 0, 0), radius=0.6, wait=5.0)
+    return parse_scenario(b.scenario([other, q, r, p], shape=(21, 8, 1), safety_buffer=0.3))
+
+
+def test_a_group_of_neighbouring_handovers_is_ordered_by_its_slack() -> None:
+    s = three_neighbours()
+    far, q, r, p = range(4)
+    assert sorted(neighbouring_group(s, q, range(4))) == [q, r, p]
+    assert neighbouring_group(s, far, range(4)) == [far]
+    assert handover_order(s, [q, r, p]) == [p, q, r]
+    assert handover_order(s, [p, q]) == [q, p]  # alone, either fits as well: by deadline
+    solution = plan(s, dataclasses.replace(REF, max_iterations=30))
+    assert solution.status == "solved" and validate(s, solution).valid
+    arrivals = [
+        float(path.times[int(np.argmax(np.all(path.cells == s.fleet.delivery[row], axis=1)))])
+        for row, path in zip((q, r, p), solution.paths[1:], strict=True)
+    ]
+    assert arrivals[2] < arrivals[0] < arrivals[1]  # P, then Q, then R
