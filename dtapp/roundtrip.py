@@ -205,10 +205,11 @@ def handover_end(scenario: Scenario, row: int, path: UavPath) -> int:
     return int(np.argmax(at))
 
 
-def until_handover_end(scenario: Scenario, row: int, path: UavPath) -> UavPath:
-    """``path`` up to the end of its handover: the outbound flight and the wait."""
+def until_handover_end(scenario: Scenario, row: int, path: UavPath, linger: float = 0.0) -> UavPath:
+    """``path`` up to the end of its handover: the outbound flight and the wait, and a hover
+    of ``linger`` more seconds at the delivery."""
     k = handover_end(scenario, row, path)
-    end = float(path.times[k]) + float(scenario.fleet.wait[row])
+    end = float(path.times[k]) + float(scenario.fleet.wait[row]) + linger
     cells, times = path.cells[: k + 1], path.times[: k + 1]
     if end > times[-1]:
         cells = np.concatenate([cells, cells[-1:]])

@@ -149,12 +149,17 @@ class _Run:
         self.soft.insert(row, path_segments(result.path, row, self.scenario.grid.voxel_size))
         return result.path
 
-    def show_until_handover_end(self, row: int) -> None:
-        """Leave only ``row``'s outbound flight and handover in the soft obstacles."""
-        vs = self.scenario.grid.voxel_size
-        self.soft.insert(
-            row, path_segments(until_handover_end(self.scenario, row, self.paths[row]), row, vs)
-        )
+    def show_until_handover_end(self, row: int, then: int) -> None:
+        """Leave only ``row``'s outbound flight and handover in the soft obstacles, before
+        ``then`` is planned; the handover looks longer by the time ``row`` needs, leaving,
+        to be out of ``then``'s reach when ``then`` arrives, flying at it (when ``then`` is
+        the faster: else a departure at the handover's end does)."""
+        fleet, vs = self.scenario.fleet, self.scenario.grid.voxel_size
+        gap = float(np.linalg.norm((fleet.delivery[row] - fleet.delivery[then]) * vs))
+        need = float(fleet.radius[row] + fleet.radius[then] + self.scenario.safety_buffer) - gap
+        linger = max(0.0, need / float(fleet.speed[row]) - need / float(fleet.speed[then]))
+        shown = until_handover_end(self.scenario, row, self.paths[row], linger)
+        self.soft.insert(row, path_segments(shown, row, vs))
 
     def replan_return(self, row: int) -> None:
         """Plan ``row``'s return leg again against the other UAVs as they are now, from the
@@ -487,8 +492,9 @@ def _repair(
         run.soft.remove(r)
         del run.paths[r]
     strict = improving or run.config.acceptance == "conflict-free"
-    ok = True
-    for r in chosen:
+
+    def replanned(r: int) -> bool:
+        """Plan ``r`` (out of the store): whether the repair may go on."""
         path = run.plan_one(r, cap=cap, late_entries=r in returns_after)
         if path is None and run.rejected.get(r) == CAPPED and not improving:
             del run.rejected[r]  # kept as it was: its search ran out of expansions
@@ -497,19 +503,27 @@ def _repair(
             run.soft.insert(r, path_segments(old[r], r, run.scenario.grid.voxel_size))
         if path is None:
             run.rejected.pop(r, None)  # it was served before: this is a failed repair only
-            ok = False
-            break
-        if strict and run.conflicts[r] > 0:
-            ok = False
-            break
+            return False
         if r in interleaved:
-            run.show_until_handover_end(r)
-        if r in returns_after:
+            run.show_until_handover_end(r, interleaved[r])
+        return not (strict and run.conflicts[r] > 0)
+
+    ok = True
+    for r in chosen:
+        ok = replanned(r)
+        if ok and r in returns_after:
             first = returns_after[r]
             run.replan_return(first)
-            if strict and run.conflicts[first] > 0:
-                ok = False
-                break
+            if strict:
+                ok = run.conflicts[first] == 0
+            elif run.return_conflicts[first] > 0:
+                # no return keeps clear of r: plan r again, seeing the whole of first's (the
+                # recount settles the pair; first's count may still hold it)
+                run.soft.remove(r)
+                del run.paths[r]
+                ok = replanned(r)
+        if not ok:
+            break
     new_pairs = pairs
     if ok:
         new_pairs = _recount(run, index, pairs, chosen)
