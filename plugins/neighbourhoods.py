@@ -12,9 +12,10 @@
   drawn with probability proportional to its weight; after the iteration, the weight of the
   one drawn moves towards the number of conflicting pairs its repair removed (MAPF-LNS2's
   adaptive LNS, the paper's suggested future work, Sec. 6).
-- ``handovers`` (default): ``collision-graph``, except that while some conflicting pair are
-  neighbouring handovers (deliveries closer than their separation, one must leave before
-  the other arrives), every other iteration takes such a pair instead, with every UAV
+- ``handovers`` (default): ``collision-graph``, except that once the number of conflicting
+  pairs has not fallen for ``STALL`` iterations, while some conflicting pair are neighbouring
+  handovers (deliveries closer than their separation, one must leave before the other
+  arrives), every other iteration takes such a pair instead, with every UAV
   linked to it by neighbouring handovers that may overlap in time
   (:func:`~dtapp.handover_clashes.neighbouring_group`), in the order that leaves the most
   slack (:func:`~dtapp.handover_clashes.handover_order`); each is planned between the
@@ -26,7 +27,8 @@
   the one before just as that one leaves away from it, and finds its waiting place and way
   in free of the others: the repair has to replan all of them, the group first in the
   right order, which random walks and a random order hardly ever do.
-  With no such pair in conflict it is ``collision-graph`` exactly (the same random draws).
+  Until then, and with no such pair in conflict, it is ``collision-graph`` exactly (the
+  same random draws).
 - ``blockers``: a conflicting UAV, the UAVs it conflicts with, and the UAVs in the way of its
   free flight (its roundtrip planned as if alone), then of theirs, up to ``N``. A UAV whose
   deadline leaves no room for waiting is served only if what blocks its best path moves;
@@ -147,14 +149,39 @@ HANDOVER_REACH = 2
 a pair's deliveries: the second's waiting places and its way in lie within two moves."""
 
 
-def handovers(state: RepairState, size: int, rng: np.random.Generator) -> list[int]:
+STALL = 10
+"""Iterations without fewer conflicting pairs after which ``handovers`` starts taking
+groups of neighbouring handovers (before, and for most plans throughout, the collision
+graph removes such conflicts as well as any, and the groups' repairs cost more)."""
+
+
+class Handovers:
+    """The ``handovers`` heuristic's state over one run (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self.fewest: int | None = None
+        self.stalled = 0
+        """Iterations since the number of conflicting pairs last fell."""
+
+    def __call__(self, state: RepairState, size: int, rng: np.random.Generator) -> list[int]:
+        pairs = len(state.first_conflict)
+        if self.fewest is None or pairs < self.fewest:
+            self.fewest, self.stalled = pairs, 0
+        else:
+            self.stalled += 1
+        s = state.scenario
+        neighbours = [p for p in sorted(state.first_conflict) if neighbouring_handovers(s, *p)]
+        if self.stalled < STALL or not neighbours or rng.random() < 0.5:
+            return collision_graph(state, size, rng)
+        return handover_group(state, neighbours[int(rng.integers(0, len(neighbours)))][0], size)
+
+
+def handover_group(state: RepairState, row: int, size: int) -> list[int]:
+    """``row``'s group of neighbouring handovers in order, then their blockers and the
+    traffic at their deliveries, up to ``size`` (see the module docstring)."""
     s = state.scenario
-    pairs = [p for p in sorted(state.first_conflict) if neighbouring_handovers(s, *p)]
-    if not pairs or rng.random() < 0.5:
-        return collision_graph(state, size, rng)
     fleet, vs = s.fleet, s.grid.voxel_size
-    a, _ = pairs[int(rng.integers(0, len(pairs)))]
-    lead = handover_order(s, neighbouring_group(s, a, sorted(state.paths)))[:size]
+    lead = handover_order(s, neighbouring_group(s, row, sorted(state.paths)))[:size]
     t_lo = float(min(state.paths[r].times[0] for r in lead))
     t_hi = max(_handover_end(state, r) for r in lead)
     gaps: dict[int, float] = {}
@@ -234,7 +261,7 @@ def dtapp_register_neighbourhoods(registry: Registry) -> None:
     )
     registry.add(
         "handovers",
-        _factory(handovers),
+        Handovers,
         "collision-graph, and every other time a conflicting pair of neighbouring handovers "
         "with the UAVs passing their deliveries, the pair first",
     )
@@ -253,9 +280,10 @@ _ARMS: dict[str, Neighbourhood] = {
 
 __all__ = [
     "Adaptive",
+    "Handovers",
     "blockers",
     "collision_graph",
     "conflict_site",
-    "handovers",
+    "handover_group",
     "random_neighbourhood",
 ]

@@ -145,7 +145,10 @@ def test_positions_at_interpolate_each_airborne_path() -> None:
         np.testing.assert_allclose(got_points, np.array(points).reshape(-1, 3) * vs)
 
 
-def test_handovers_replans_the_pair_first_then_the_traffic_at_their_deliveries() -> None:
+def test_handovers_replans_the_pair_first_then_the_traffic_at_their_deliveries(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(nb, "STALL", 0)  # this plan is repaired before any stall
     s = crossing_in_the_way()
     x, a, c = (s.fleet.ids.index(u) for u in "XAB")
     calls: list[tuple[RepairState, list[int]]] = []
@@ -159,7 +162,7 @@ def test_handovers_replans_the_pair_first_then_the_traffic_at_their_deliveries()
     assert solution.status == "solved" and validate(s, solution).valid
 
 
-def test_handovers_is_the_collision_graph_without_neighbouring_handovers() -> None:
+def test_handovers_is_the_collision_graph_until_a_stall_with_neighbouring_handovers() -> None:
     s = crossing_in_the_way()
     x, a, c = (s.fleet.ids.index(u) for u in "XAB")
     calls: list[tuple[RepairState, list[int]]] = []
@@ -170,10 +173,15 @@ def test_handovers_is_the_collision_graph_without_neighbouring_handovers() -> No
     apart = RepairState(s, paths, {x: {a}, a: {x}}, {(x, a): conflict})  # 4 m apart
     close = RepairState(s, paths, {a: {c}, c: {a}}, {(a, c): conflict})
     for k in range(8):
-        got = nb.handovers(apart, 3, np.random.default_rng(k))
+        heuristic = nb.Handovers()
+        heuristic.stalled = nb.STALL  # stalled, but no neighbouring handovers conflict
+        heuristic.fewest = 0
+        got = heuristic(apart, 3, np.random.default_rng(k))
         assert not isinstance(got, Led)
         assert got == nb.collision_graph(apart, 3, np.random.default_rng(k))
-        assert nb.handovers(close, 2, np.random.default_rng(k))[:2] in ([a, c], [a], [c])
+        fresh = nb.Handovers()(close, 3, np.random.default_rng(k))  # not stalled yet
+        assert fresh == nb.collision_graph(close, 3, np.random.default_rng(k))
+    assert nb.handover_group(close, c, 2) == [a, c]
 
 
 def test_closest_approach_is_the_least_distance_over_the_window() -> None:
