@@ -38,9 +38,10 @@ class PlanConfig:
     random order."""
     neighbourhood: str = "handovers"
     """LNS neighbourhood heuristic (``dtapp plugins``): ``handovers`` (default:
-    ``collision-graph``, the paper's, and every other time, while some do conflict, a pair
-    of neighbouring handovers with the traffic at their deliveries), ``collision-graph``,
-    ``random``, ``conflict-site``, ``blockers``, ``adaptive``."""
+    ``collision-graph``, the paper's, and once the repair stalls, every other time while
+    some conflict, a group of neighbouring handovers with the traffic at their
+    deliveries), ``collision-graph``, ``random``, ``conflict-site``, ``blockers``,
+    ``adaptive``."""
     neighbourhood_size: int = 10
     """UAVs replanned per LNS iteration (the paper's N)."""
     acceptance: Acceptance = "fewer-pairs"

@@ -262,8 +262,8 @@ def dtapp_register_neighbourhoods(registry: Registry) -> None:
     registry.add(
         "handovers",
         Handovers,
-        "collision-graph, and every other time a conflicting pair of neighbouring handovers "
-        "with the UAVs passing their deliveries, the pair first",
+        "collision-graph, and once it stalls, every other time a conflicting group of "
+        "neighbouring handovers, in order, with the UAVs in their way",
     )
     registry.add(
         "blockers",
