@@ -54,14 +54,21 @@ NEAR_OCTILE = 2.0
 """Voxel edges over the octile distance that a first, cheap flight query explores."""
 
 
+def missing_separation(scenario: Scenario, a: int, b: int) -> float:
+    """Metres by which fleet rows ``a`` and ``b``'s deliveries are closer than their
+    separation (negative: farther)."""
+    fleet = scenario.fleet
+    gap = float(np.linalg.norm((fleet.delivery[a] - fleet.delivery[b]) * scenario.grid.voxel_size))
+    return float(fleet.radius[a] + fleet.radius[b] + scenario.safety_buffer) - gap
+
+
 def neighbouring_handovers(scenario: Scenario, a: int, b: int) -> bool:
     """Whether fleet rows ``a`` and ``b`` are roundtrip UAVs with handovers whose delivery
     voxels are closer than their separation: one must leave before the other arrives."""
     fleet = scenario.fleet
     if fleet.outbound[a] or fleet.outbound[b] or fleet.wait[a] <= 0 or fleet.wait[b] <= 0:
         return False
-    gap = float(np.linalg.norm((fleet.delivery[a] - fleet.delivery[b]) * scenario.grid.voxel_size))
-    return gap < float(fleet.radius[a] + fleet.radius[b] + scenario.safety_buffer)
+    return missing_separation(scenario, a, b) > 0.0
 
 
 ORDER_GROUP = 5
@@ -116,8 +123,7 @@ def handover_order(scenario: Scenario, rows: Sequence[int]) -> list[int]:
             for i, at in arrive.items():
                 if not neighbouring_handovers(scenario, i, j):
                     continue
-                gap = float(np.linalg.norm((fleet.delivery[i] - fleet.delivery[j]) * vs))
-                need = float(fleet.radius[i] + fleet.radius[j] + scenario.safety_buffer) - gap
+                need = missing_separation(scenario, i, j)
                 clear = max(
                     min(need, home[j]) / float(fleet.speed[j]),
                     min(need, home[i]) / float(fleet.speed[i]),

@@ -169,15 +169,7 @@ def plan_roundtrip(
             return RoundtripResult(_path(fleet.ids[row], [out]), "", expanded, legs, out.conflicts)
         back = leg_planner(
             space,
-            LegRequest(
-                start=delivery,
-                goal=hub,
-                depart=out.arrival + wait,
-                speed=speed,
-                exempt=(hub, delivery),
-                latest_arrival_endurance=float(out.times[0]) + endurance,
-                radius=radius,
-            ),
+            _return_request(scenario, row, out.arrival, float(out.times[0])),
             options,
             soft,
             row,
@@ -232,22 +224,8 @@ def replan_return(
     when no return meets the endurance."""
     fleet = scenario.fleet
     k = handover_end(scenario, row, path)
-    hub, delivery = _cell(fleet.hub[row]), _cell(fleet.delivery[row])
-    back = leg_planner(
-        space,
-        LegRequest(
-            start=delivery,
-            goal=hub,
-            depart=float(path.times[k]) + float(fleet.wait[row]),
-            speed=float(fleet.speed[row]),
-            exempt=(hub, delivery),
-            latest_arrival_endurance=float(path.times[0]) + _limit(fleet.endurance[row]),
-            radius=float(fleet.radius[row]),
-        ),
-        options,
-        soft,
-        row,
-    )
+    request = _return_request(scenario, row, float(path.times[k]), float(path.times[0]))
+    back = leg_planner(space, request, options, soft, row)
     if not back.found:
         return RoundtripResult(
             None, _reason(back, "return"), back.expanded, 1, stopped=back.status == "budget"
@@ -256,6 +234,22 @@ def replan_return(
     new = _path(fleet.ids[row], [outbound, back])
     return RoundtripResult(
         new, "", back.expanded, 1, back.conflicts, return_conflicts=back.conflicts
+    )
+
+
+def _return_request(scenario: Scenario, row: int, arrival: float, takeoff: float) -> LegRequest:
+    """UAV ``row``'s return leg after arriving at its delivery at ``arrival``, having taken
+    off at ``takeoff``: from the end of the handover, within the endurance."""
+    fleet = scenario.fleet
+    hub, delivery = _cell(fleet.hub[row]), _cell(fleet.delivery[row])
+    return LegRequest(
+        start=delivery,
+        goal=hub,
+        depart=arrival + float(fleet.wait[row]),
+        speed=float(fleet.speed[row]),
+        exempt=(hub, delivery),
+        latest_arrival_endurance=takeoff + _limit(fleet.endurance[row]),
+        radius=float(fleet.radius[row]),
     )
 
 

@@ -22,7 +22,7 @@ the law where the paper's pseudo-code is loose:
   ``SearchOptions.late_entries`` (a repair's second UAV of two neighbouring handovers,
   :func:`dtapp.solver._handover_neighbours`), a try into a voxel near the goal (within
   :func:`~dtapp.kernels.traffic.late_entry_reach`) that meets nobody, or was dropped so, is
-  also tried at its *late entry* (:meth:`_Traffic.next_free_departure`): the first free
+  also tried at its *late entry* (:meth:`_Traffic.free_departure`, ``late``): the first free
   departure after the next traffic it would meet has passed, ``LATE_MARGIN`` later. The
   earliest try into the voxel next to a busy delivery meets nobody while the delivery is
   still empty, and every later arrival where the UAV waits is dominated by that earliest
@@ -206,13 +206,21 @@ class _Traffic:
         d: float,
         x_max: float,
         wait: float = 0.0,
+        late: bool = False,
     ) -> float:
         """Earliest departure in ``[x, x_max]`` whose transition meets nobody, or ``inf``;
         with ``wait > 0`` the hover of ``wait`` seconds at ``there`` on arrival (the
-        handover at the goal) must meet nobody too."""
+        handover at the goal) must meet nobody too.
+
+        With ``late`` (the *late entry*, ``wait`` 0): each window of departures that meet
+        someone reaches ``LATE_MARGIN`` past its end, and the answer is sought from the end
+        of the first window ending after ``x`` (least start, then least end), ``inf``
+        without one. From a try that meets nobody, it waits for the next traffic to pass
+        instead of leaving first."""
         assert self.soft is not None
         h, h2 = self._point(here), self._point(there)
         v = ((h2[0] - h[0]) / d, (h2[1] - h[1]) / d, (h2[2] - h[2]) / d)
+        margin = LATE_MARGIN if late else 0.0
         windows: list[tuple[float, float]] = []
         latest = x_max
         for k in self._segments(g if hover else x, x_max + d + wait, h, h2):
@@ -222,45 +230,17 @@ class _Traffic:
                 latest = min(latest, hover_entry(h, g, q0, u, a, b, rho))
             window = move_window(h, v, d, q0, u, a, b, rho)
             if window is not None:
-                windows.append(window)
+                windows.append((window[0], window[1] + margin))
             if wait > 0.0:
                 t_in, t_out = ball_window(h2, q0, u, a, b, rho)
                 if t_in < t_out:
                     windows.append((t_in - d - wait, t_out - d))
         windows.sort()
-        moved = True
-        while moved:
-            moved = False
-            for lo, hi in windows:
-                if lo < x < hi:
-                    x, moved = hi, True
-        return x if x <= latest else math.inf
-
-    def next_free_departure(
-        self, here: Cell, there: Cell, g: float, hover: bool, x: float, d: float, x_max: float
-    ) -> float:
-        """The late entry: the earliest departure, from the end of the first window of
-        departures that meet some UAV and end after ``x`` (least start, then least end),
-        that lies in no such window, ``inf`` without one or after ``x_max``; each window
-        reaches ``LATE_MARGIN`` past its end. From a try that meets nobody, it waits for the
-        next traffic to pass instead of leaving first."""
-        assert self.soft is not None
-        h, h2 = self._point(here), self._point(there)
-        v = ((h2[0] - h[0]) / d, (h2[1] - h[1]) / d, (h2[2] - h[2]) / d)
-        windows: list[tuple[float, float]] = []
-        latest = x_max
-        for k in self._segments(g if hover else x, x_max + d, h, h2):
-            q0, u, a, b = self._geometry(k)
-            rho = self._rho(k)
-            if hover:
-                latest = min(latest, hover_entry(h, g, q0, u, a, b, rho))
-            window = move_window(h, v, d, q0, u, a, b, rho)
-            if window is not None and window[1] + LATE_MARGIN > x:
-                windows.append((window[0], window[1] + LATE_MARGIN))
-        if not windows:
-            return math.inf
-        windows.sort()
-        x = windows[0][1]
+        if late:
+            after = [w for w in windows if w[1] > x]
+            if not after:
+                return math.inf
+            x = after[0][1]
         moved = True
         while moved:
             moved = False
@@ -510,7 +490,9 @@ def plan_leg_reference(
                         met = traffic.transition(c, nxt, g, hover, x_try, d)
                         push(n, k, e, x_try, d, met, nxt)
                     if late and not met:
-                        x_late = traffic.next_free_departure(c, nxt, g, hover, x_try, d, x_max)
+                        x_late = traffic.free_departure(
+                            c, nxt, g, hover, x_try, d, x_max, late=True
+                        )
                         if x_late <= x_max and 0.5 * (x_late + (x_late + d)) <= i_end:
                             push(n, k, e, x_late, d, set(), nxt)
                     if not met:

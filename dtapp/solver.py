@@ -15,9 +15,9 @@ in a :class:`~dtapp.kernels.conflicts.ConflictIndex` (the replanned ones switche
 each new path is queried against, and the index is rebuilt only after an accepted repair.
 The best plan found is kept; an interrupt (Ctrl-C) ends the run with it. A neighbourhood
 may lead with rows to be replanned first (:class:`~dtapp.repair.Led`); when it leads with
-two neighbouring handovers (the ``handovers`` heuristic), they are interleaved
-(``config.interleave_handovers``, not in the paper): the second is planned, with late
-entries, while the first shows only its outbound flight and handover, and the first's return
+neighbouring handovers (the ``handovers`` heuristic), each is interleaved with the one
+before it (``config.interleave_handovers``, not in the paper): it is planned, with late
+entries, while that one shows only its outbound flight and handover, and that one's return
 is planned after it (:func:`_handover_neighbours`).
 
 **Improvement** (``config.improve`` seconds, not in the paper): once the plan is
@@ -41,7 +41,11 @@ from typing import Protocol
 import numpy as np
 
 from dtapp.config import PlanConfig, Priority
-from dtapp.handover_clashes import handover_clashes, neighbouring_handovers
+from dtapp.handover_clashes import (
+    handover_clashes,
+    missing_separation,
+    neighbouring_handovers,
+)
 from dtapp.improve import GAIN_TOL, IMPROVE_EXPANSIONS, delay_neighbourhood, pick_delayed
 from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, Segments, find_conflicts
 from dtapp.kernels.traffic import TrafficIndex
@@ -151,12 +155,12 @@ class _Run:
 
     def show_until_handover_end(self, row: int, then: int) -> None:
         """Leave only ``row``'s outbound flight and handover in the soft obstacles, before
-        ``then`` is planned; the handover looks longer by the time ``row`` needs, leaving,
-        to be out of ``then``'s reach when ``then`` arrives, flying at it (when ``then`` is
-        the faster: else a departure at the handover's end does)."""
+        ``then`` is planned. When ``then`` is the faster, the handover is shown longer, by the
+        difference of the times the two need to fly the missing separation: ``then``, coming
+        in as soon as it may, arrives when ``row``, leaving at the handover's end straight
+        away from it, is out of reach."""
         fleet, vs = self.scenario.fleet, self.scenario.grid.voxel_size
-        gap = float(np.linalg.norm((fleet.delivery[row] - fleet.delivery[then]) * vs))
-        need = float(fleet.radius[row] + fleet.radius[then] + self.scenario.safety_buffer) - gap
+        need = missing_separation(self.scenario, row, then)
         linger = max(0.0, need / float(fleet.speed[row]) - need / float(fleet.speed[then]))
         shown = until_handover_end(self.scenario, row, self.paths[row], linger)
         self.soft.insert(row, path_segments(shown, row, vs))

@@ -32,7 +32,7 @@ Two kernels, one launch per leg either way; :meth:`CompiledSearch.plan` picks on
   conflict count, as the reference's ``needless``: most tries end there, uncounted. With
   late entries on (``floats[_F_LATE]``, the reach), a try into a voxel that near the goal
   that meets nobody or ended there is also pushed at ``free_departure(..., after=1)``, the
-  reference's ``next_free_departure``.
+  reference's ``free_departure(..., late=True)``.
   Labels: a state touched in this search gets a *slot* (``mark[k] = (generation,
   -1 - slot)``, negative so that the no-traffic kernel never mistakes it for a stamp), and a
   slot holds per bucket ``0..3`` a row (``tslot``): the best open node's ``(g, free_until)``

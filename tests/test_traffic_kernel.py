@@ -129,7 +129,7 @@ def test_queries_match_the_reference(seed: int) -> None:
         assert o[3] == len(ref.goal_wait(here, g, wait)), (seed, case)  # type: ignore[arg-type]
         exits = ref.exits(here, g, g + horizon)[:EXITS]  # type: ignore[arg-type]
         assert o[4] == len(exits) and o[5 : 5 + len(exits)] == exits, (seed, case)
-        late = ref.next_free_departure(here, there, g, hover, x, d, x_max)  # type: ignore[arg-type]
+        late = ref.free_departure(here, there, g, hover, x, d, x_max, late=True)  # type: ignore[arg-type]
         assert o[5 + EXITS] == late, (seed, case)
 
 
