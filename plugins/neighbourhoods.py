@@ -48,6 +48,7 @@ from dtapp.hookspecs import hookimpl
 from dtapp.pruning import OFFSETS
 from dtapp.registry import Registry
 from dtapp.repair import Led, Neighbourhood, RepairState
+from dtapp.roundtrip import handover_end
 
 WALKS = 20
 """Random walks tried per missing UAV before the growth stops."""
@@ -176,12 +177,12 @@ class Handovers:
         return handover_group(state, neighbours[int(rng.integers(0, len(neighbours)))][0], size)
 
 
-def handover_group(state: RepairState, row: int, size: int) -> list[int]:
-    """``row``'s group of neighbouring handovers in order, then their blockers and the
+def handover_group(state: RepairState, seed: int, size: int) -> list[int]:
+    """``seed``'s group of neighbouring handovers in order, then their blockers and the
     traffic at their deliveries, up to ``size`` (see the module docstring)."""
     s = state.scenario
     fleet, vs = s.fleet, s.grid.voxel_size
-    lead = handover_order(s, neighbouring_group(s, row, sorted(state.paths)))[:size]
+    lead = handover_order(s, neighbouring_group(s, seed, sorted(state.paths)))[:size]
     t_lo = float(min(state.paths[r].times[0] for r in lead))
     t_hi = max(_handover_end(state, r) for r in lead)
     gaps: dict[int, float] = {}
@@ -206,8 +207,7 @@ def _handover_end(state: RepairState, row: int) -> float:
     arrive = float(fleet.deadline[row])
     if not np.isfinite(arrive):
         path = state.paths[row]
-        at = np.all(path.cells == fleet.delivery[row], axis=1)
-        arrive = float(path.times[int(np.argmax(at))])
+        arrive = float(path.times[handover_end(state.scenario, row, path)])
     return arrive + float(fleet.wait[row])
 
 
