@@ -1,7 +1,7 @@
 """Benchmark of the compiled SFIPP-ST leg search (kernels/sfipp.py) against the reference.
 
 Without traffic. Legs: the outbound leg of each UAV exactly as
-:func:`dtapp.roundtrip.plan_roundtrip` asks for it at the first take-off candidate
+:func:`dtapp.solve.roundtrip.plan_roundtrip` asks for it at the first take-off candidate
 (``t_init``; on the ground at the hub, deadline and endurance limits as the roundtrip sets
 them), captured by a planner that records the request and stops the roundtrip; no soft
 obstacles.
@@ -15,7 +15,7 @@ Each leg is searched under four settings: pruning ``directional`` (Alg. 2, defer
 ``none``, heuristic ``octile`` or ``euclidean`` (the paper's straight line). "Warm" is the
 best of ``--repeat`` searches of the same leg in a process that has searched before (kernels
 compiled, scratch allocated); the median, p95 and max are over legs. The reference
-(:mod:`dtapp.sfipp_reference`, pure Python) runs on the first ``--ref-legs`` legs whose
+(:mod:`dtapp.search.sfipp_reference`, pure Python) runs on the first ``--ref-legs`` legs whose
 kernel search expands at most ``--ref-max-expansions`` nodes, once, and must return the same
 cells, times and counters. Cold numbers come from fresh processes (``--cold-child``): with an
 empty kernel cache ("compile") and again with the cache warm ("warm start"); the scenario and
@@ -59,14 +59,15 @@ from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import SoftObstacles
 from dtapp.kernels.runtime import taichi
 from dtapp.kernels.traffic import TrafficIndex
-from dtapp.legs import LegRequest, LegResult, SearchOptions, SearchSpace
 from dtapp.model import Scenario
 from dtapp.plugin_manager import default_parts
 from dtapp.plugins.pruning import directional, no_pruning
-from dtapp.roundtrip import RoundtripResult, plan_roundtrip, search_space
+from dtapp.search.legs import LegRequest, LegResult, SearchOptions, SearchSpace
+from dtapp.search.planner import search_space
+from dtapp.search.sfipp import compiled_search, plan_leg_kernel
+from dtapp.search.sfipp_reference import plan_leg_reference
 from dtapp.segments import path_segments
-from dtapp.sfipp import compiled_search, plan_leg_kernel
-from dtapp.sfipp_reference import plan_leg_reference
+from dtapp.solve.roundtrip import RoundtripResult, plan_roundtrip
 
 MAPS: dict[str, tuple[str, dict[str, int]]] = {
     "mcs": ("mcs", {"agents": 100, "seed": 1}),

@@ -23,7 +23,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
-from dtapp.atomic import write_text_atomic
+from dtapp.formats.atomic import write_text_atomic
 
 from .spec import Experiment, Task
 

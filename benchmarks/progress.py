@@ -12,7 +12,7 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from dtapp.progress import StderrBars
+from dtapp.cli.progress import StderrBars
 
 
 class BenchProgress(StderrBars):

@@ -13,7 +13,7 @@ import statistics
 from collections import defaultdict
 from pathlib import Path
 
-from dtapp.atomic import write_text_atomic
+from dtapp.formats.atomic import write_text_atomic
 
 from .harness import Row
 from .spec import Experiment, PaperFigure

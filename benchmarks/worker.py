@@ -15,10 +15,10 @@ import time
 from collections.abc import Collection
 from typing import Any
 
+from dtapp.check import validate
 from dtapp.config import PlanConfig
 from dtapp.plugin_manager import default_parts
-from dtapp.solver import plan
-from dtapp.validate import validate
+from dtapp.solve.planning import plan
 
 
 def run(task: dict[str, Any]) -> dict[str, Any]:

@@ -27,14 +27,14 @@ class PlanConfig:
     heuristic: Literal["octile", "euclidean"] = "octile"
     """Leg search heuristic: octile distance (default) or the paper's straight line."""
     landmarks: Literal["auto", "off"] = "auto"
-    """Hub distance fields as ALT landmarks (:mod:`dtapp.landmarks`): ``auto`` uses them
+    """Hub distance fields as ALT landmarks (:mod:`dtapp.search.landmarks`): ``auto`` uses them
     when the scenario has at most 7 distinct hubs (a city's depots), ``off`` never."""
     priority: Priority = "auto"
     """Order of the initial plan (and of each repair with ``repair_order="priority"``):
     ``deadline`` (earliest deadline first; UAVs without one after those with one, by
     ``t_init``), ``t-init`` (the paper's urgency, the start time) or ``auto`` (default:
     ``t-init`` where hubs are shared, by at least ``SHARED_HUB_LOAD`` UAVs per hub on
-    average, else ``deadline``; see :func:`dtapp.solver.priority_order`). Ties in a seeded
+    average, else ``deadline``; see :func:`dtapp.solve.priority.priority_order`). Ties in a seeded
     random order."""
     neighbourhood: str = "handovers"
     """LNS neighbourhood heuristic (``dtapp plugins``): ``handovers`` (default:
@@ -56,22 +56,22 @@ class PlanConfig:
     window_takeoff: bool = True
     """Delay the take-off of an outbound leg whose delivery is busy to the delivery's first
     clear window, and one that takes off into traffic to the hub's next clear window
-    (:mod:`dtapp.roundtrip`); ``False``: the paper's take-off."""
+    (:mod:`dtapp.solve.roundtrip`); ``False``: the paper's take-off."""
     interleave_handovers: bool = True
     """In a repair led by two neighbouring handovers (the ``handovers`` heuristic), plan the
     second between the first's handover and its return, with late entries
-    (:func:`dtapp.solver._handover_neighbours`); ``False``: each roundtrip whole."""
+    (:func:`dtapp.solve.repair.handover_neighbours`); ``False``: each roundtrip whole."""
     repair_expansions: int = 0
     """Expansions a replanned UAV's search may take in a repair before the UAV keeps its
     old path (0: no cap)."""
     handover_clashes: Literal["reject", "plan"] = "reject"
     """Pairs of UAVs whose handovers provably cannot both be served
-    (:mod:`dtapp.handover_clashes`): ``reject`` the one later in the priority order before
+    (:mod:`dtapp.solve.handover_clashes`): ``reject`` the one later in the priority order before
     planning (default), or ``plan`` both and leave their conflict to the repair (the
     paper)."""
     improve: float = 0.0
     """Seconds of flowtime improvement after the first conflict-free plan (within the time
-    limit; :mod:`dtapp.improve`; ``dtapp-iicr`` only): MAPF-LNS's anytime phase, not in the
+    limit; :mod:`dtapp.solve.improve`; ``dtapp-iicr`` only): MAPF-LNS's anytime phase, not in the
     paper. 0 (default): stop at the first conflict-free plan, as the paper does, so that a
     run's time is its time to a solution. With ``max_iterations``, the phase also stops
     after that many iterations."""
@@ -85,7 +85,7 @@ class PlanConfig:
     """Longest wait for traffic the leg search considers before one move (seconds)."""
     heuristic_weight: float = 1.0
     """Weight ``w >= 1`` of the heuristic in the leg search's order ``(c, g + w h)`` (1: the
-    paper's order; see :class:`~dtapp.legs.SearchOptions`)."""
+    paper's order; see :class:`~dtapp.search.legs.SearchOptions`)."""
 
     def __post_init__(self) -> None:
         if self.neighbourhood_size < 1:

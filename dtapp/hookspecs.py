@@ -37,7 +37,7 @@ def dtapp_register_solvers(registry: Registry) -> None:
 def dtapp_register_planners(registry: Registry) -> None:
     """Register single-agent 4D planners (the paper's SFIPP-ST, Alg. 1).
 
-    A planner's factory returns a leg planner, :data:`dtapp.roundtrip.LegPlanner`:
+    A planner's factory returns a leg planner, :data:`dtapp.search.planner.LegPlanner`:
     ``(space, request, options, soft_obstacles, own_row) -> LegResult``; the roundtrip
     (take-off, outbound, handover, return) is composed from its legs.
 

@@ -3,7 +3,7 @@
 Frozen dataclasses over numpy structure-of-arrays, so that kernels can take the columns
 directly: obstacle occupancy as one boolean grid, NFZs as voxel sets with their active
 intervals, the fleet as one column per UAV attribute, a path as integer cells plus times.
-Nothing here checks input: :mod:`dtapp.io` builds these only from checked data.
+Nothing here checks input: :mod:`dtapp.formats` builds these only from checked data.
 """
 
 from __future__ import annotations

@@ -1,12 +1,12 @@
 """Static shortest flight distances from one voxel to every other: one Taichi kernel (Dijkstra).
 
-The leg search's landmark heuristic (:mod:`dtapp.landmarks`) reads these fields. The graph
+The leg search's landmark heuristic (:mod:`dtapp.search.landmarks`) reads these fields. The graph
 is the search's own: 26-connected moves between free voxels, of length ``|offset|`` voxel
 edges, with the scenario's corner rule (the passability masks of :mod:`dtapp.kernels.sfipp`).
 No-fly zones and other UAVs are left out: they only ever lengthen a flight, so the field is a
 lower bound of every flight the search can make.
 
-Bit-exactness with the pure-Python references (:mod:`dtapp.landmarks`): both settle voxels in
+Bit-exactness with the pure-Python references (:mod:`dtapp.search.landmarks`): both settle voxels in
 the same total order, the smallest ``(distance + guide, voxel index)`` first, relax the same
 moves in the same order with lengths from the same array, and so compute the same float64
 values. Unreachable voxels and obstacles get ``-1``.

@@ -1,6 +1,6 @@
 """SFIPP-ST leg search as one Taichi kernel call per leg (the paper's Sec. 4.2, Algorithm 1).
 
-The specification is the pure-Python :func:`dtapp.sfipp_reference.plan_leg_reference`; this
+The specification is the pure-Python :func:`dtapp.search.sfipp_reference.plan_leg_reference`; this
 module is the same search, operation for operation, so that both return the same path with
 the same times bit for bit, the same conflict count and the same expanded/generated counters
 (the differential tests in ``tests/test_sfipp_kernel.py`` hold it to that), with and without
@@ -108,7 +108,7 @@ U8_1 = Annotated[NDArray[np.uint8], "u8", 1]
 OFFSETS: NDArray[np.int64] = np.array(
     [d for d in itertools.product((-1, 0, 1), repeat=3) if d != (0, 0, 0)], dtype=np.int64
 )
-"""The 26 moves in expansion order (equal to ``dtapp.pruning.OFFSETS``; a test checks)."""
+"""The 26 moves in expansion order (equal to ``dtapp.search.pruning.OFFSETS``; a test checks)."""
 
 SearchStatus = Literal["found", "unreachable", "deadline", "endurance", "budget"]
 Policy = Literal["fallback", "defer"]
@@ -119,9 +119,9 @@ _HEURISTIC = {"octile": 0, "euclidean": 1}
 _OCTILE_A = math.sqrt(3.0) - math.sqrt(2.0)
 _OCTILE_B = math.sqrt(2.0) - 1.0
 MAX_LANDMARKS = 8
-"""Landmark distance fields a search can use (see :mod:`dtapp.landmarks`)."""
+"""Landmark distance fields a search can use (see :mod:`dtapp.search.landmarks`)."""
 ORDER_QUANTUM = 2.0**-24
-"""Seconds to which the search order rounds ``f`` down (see :mod:`dtapp.sfipp_reference`)."""
+"""Seconds to which the search order rounds ``f`` down (see :mod:`dtapp.search.sfipp_reference`)."""
 _ORDER_SCALE = 1.0 / ORDER_QUANTUM
 
 # The kernel takes two small vectors per call (fewer arguments, less launch overhead):
@@ -149,7 +149,7 @@ _F_WEIGHT = 17  # heuristic weight of the search order (the limits use the plain
 _F_LATE = 18  # late entries into voxels this near the goal (metres; 0: none)
 _F_DUR = 24  # 26 move durations
 _F_LM_MARGIN = _F_DUR + 26  # taken off the landmark bound
-_F_LM = _F_LM_MARGIN + 1  # the goal's distance from each landmark (dtapp.landmarks)
+_F_LM = _F_LM_MARGIN + 1  # the goal's distance from each landmark (dtapp.search.landmarks)
 _F_LEN = _F_LM + MAX_LANDMARKS
 
 _EXHAUSTED, _FOUND, _FULL_NODES, _FULL_HEAP, _FULL_SLOTS, _BUDGET = 0, 1, 2, 3, 4, 5
@@ -160,9 +160,9 @@ _C_SHIFT = 30
 _C_MAX = (1 << _C_SHIFT) - 1
 """Conflict counts saturate here (never reached: it would take a billion meetings)."""
 BUCKETS = 4
-"""Conflict buckets of the dominance test (``dtapp.sfipp_reference.BUCKETS``)."""
+"""Conflict buckets of the dominance test (``dtapp.search.sfipp_reference.BUCKETS``)."""
 CLOSED_LABELS = 4
-"""Expanded arrivals remembered per (state, bucket) (``dtapp.sfipp_reference``)."""
+"""Expanded arrivals remembered per (state, bucket) (``dtapp.search.sfipp_reference``)."""
 _S_OPEN_G, _S_OPEN_U, _S_LAB_G = 0, 1, 2
 _S_LAB_U = _S_LAB_G + CLOSED_LABELS
 _S_COUNT = _S_LAB_U + CLOSED_LABELS
@@ -275,7 +275,7 @@ def _kernels() -> _Kernels:
         x: int, y: int, z: int, gx: int, gy: int, gz: int, kind: int, ca: float, cb: float,
         vs: float, speed: float, lm: F64_2, floats: F64_1, n_lm: int, ny: int, nz: int,
     ) -> Any:  # fmt: skip
-        # dtapp.legs.heuristic_time with dtapp.landmarks.LandmarkTable.bound, same operations.
+        # dtapp.search.legs.heuristic_time with dtapp.search.landmarks.LandmarkTable.bound, same operations.
         a = ti.abs(x - gx)
         b = ti.abs(y - gy)
         c = ti.abs(z - gz)
@@ -570,7 +570,7 @@ def _kernels() -> _Kernels:
         seg_f: F64_2, seg_i: I32_2, ent: I32_2, head: I32_1, radius: F64_1, pr: Any,
         me_row: int, me_r: float, p: Any, horizon: float,
     ) -> Any:  # fmt: skip
-        # dtapp.sfipp_reference's dominated(): over buckets 0..bucket of state st (voxel at
+        # dtapp.search.sfipp_reference's dominated(): over buckets 0..bucket of state st (voxel at
         # p), a closed label (g1, until) with g <= until, or (with_open) the best open node's
         # with g1 <= g <= until. Without a slot in this generation the state has no label.
         # A label's until = free_until(p, g1, horizon) is computed on the first test that
@@ -637,7 +637,7 @@ def _kernels() -> _Kernels:
         return (-1 - mark[st, 1]) * BUCKETS
 
     def first_clear(blocks: F64_2, n_blk: int, t: float) -> Any:
-        # dtapp.goal_windows.first_clear: the first instant >= t in no blocked interval.
+        # dtapp.search.goal_windows.first_clear: the first instant >= t in no blocked interval.
         lo = 0
         hi = n_blk
         while lo < hi:  # first i with blocks[i, 1] > t
@@ -656,9 +656,9 @@ def _kernels() -> _Kernels:
     def order_f(
         c: int, g: float, h: float, weight: float, blocks: F64_2, n_blk: int, at_goal: int
     ) -> Any:
-        # (f, the heap's tie value, larger first) as dtapp.sfipp_reference's key(): f is
+        # (f, the heap's tie value, larger first) as dtapp.search.sfipp_reference's key(): f is
         # g + w h, for conflict-free states no earlier than the first instant a
-        # conflict-free arrival is possible (dtapp.goal_windows); ties: g (deepest first),
+        # conflict-free arrival is possible (dtapp.search.goal_windows); ties: g (deepest first),
         # with blocked times the goal first, then raised states nearest the goal first and
         # a state's labels earliest first
         f = g + weight * h
@@ -1048,7 +1048,7 @@ def _kernels() -> _Kernels:
 _NO_LANDMARKS = np.zeros((1, 1), np.float64)
 _NO_BLOCKS = np.zeros((1, 2), np.float64)
 RAISED = 2.0**34
-"""Tie values of raised states (:mod:`dtapp.sfipp_reference`) are ``RAISED - (h RAISED_H +
+"""Tie values of raised states (:mod:`dtapp.search.sfipp_reference`) are ``RAISED - (h RAISED_H +
 g)``: above every plain tie (``g``), larger for a smaller ``h``, then for an earlier ``g``
 (resolved to about 4e-6 s)."""
 RAISED_H = 2.0**18
@@ -1250,7 +1250,7 @@ class CompiledSearch:
         :param exempt: voxels with the single safe interval ``[0, inf)`` (hub, delivery).
         :param durations: ``(26,)`` duration of move ``OFFSETS[j]`` at this speed.
         :param keep: ``(27, 26)`` pruning table (sector x move, ``True`` = promising).
-        :param policy: what happens to moves that are not promising (``dtapp.pruning``).
+        :param policy: what happens to moves that are not promising (``dtapp.search.pruning``).
         :param latest_arrival: deadline on the arrival (FAILURE "deadline" if it prunes).
         :param latest_arrival_endurance: endurance limit on the arrival ("endurance").
         :param on_ground: the UAV waits on the ground at ``start`` until its first move; the
@@ -1271,7 +1271,7 @@ class CompiledSearch:
             ``l`` where both are ``>= 0``.
         :param goal_landmarks: ``(L,)`` the fields' values at ``goal`` (``-1``: unused).
         :param goal_blocks: ``(m, 2)`` sorted disjoint open intervals of arrival times at
-            which no conflict-free arrival is possible (:mod:`dtapp.goal_windows`); states
+            which no conflict-free arrival is possible (:mod:`dtapp.search.goal_windows`); states
             without conflicts are ordered no earlier than the first instant outside them.
         """
         start_f, goal_f = self._flat(start), self._flat(goal)

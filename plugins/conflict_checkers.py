@@ -6,10 +6,10 @@ NumPy reference it is tested against.
 
 from __future__ import annotations
 
+from dtapp.check import ConflictChecker
 from dtapp.hookspecs import hookimpl
 from dtapp.kernels import conflicts
 from dtapp.registry import Registry
-from dtapp.validate import ConflictChecker
 
 
 def _taichi() -> ConflictChecker:

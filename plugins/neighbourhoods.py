@@ -17,10 +17,10 @@
   handovers (deliveries closer than their separation, one must leave before the other
   arrives), every other iteration takes such a pair instead, with every UAV
   linked to it by neighbouring handovers that may overlap in time
-  (:func:`~dtapp.handover_clashes.neighbouring_group`), in the order that leaves the most
-  slack (:func:`~dtapp.handover_clashes.handover_order`); each is planned between the
+  (:func:`~dtapp.solve.handover_clashes.neighbouring_group`), in the order that leaves the most
+  slack (:func:`~dtapp.solve.handover_clashes.handover_order`); each is planned between the
   handover and the return of the one before it, with late entries
-  (:func:`dtapp.solver._handover_neighbours`). Then come the UAVs in the way of their free
+  (:func:`dtapp.solve.repair.handover_neighbours`). Then come the UAVs in the way of their free
   flights (as ``blockers``), then those that pass nearest their deliveries from the first
   take-off to the last deadline and handover, up to ``N``. Such UAVs can usually all be
   served only if each arrives about as early as it can, comes in on the side away from
@@ -43,12 +43,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dtapp.handover_clashes import handover_order, neighbouring_group, neighbouring_handovers
 from dtapp.hookspecs import hookimpl
-from dtapp.pruning import OFFSETS
 from dtapp.registry import Registry
-from dtapp.repair import Led, Neighbourhood, RepairState
-from dtapp.roundtrip import handover_end
+from dtapp.search.pruning import OFFSETS
+from dtapp.solve.handover_clashes import handover_order, neighbouring_group, neighbouring_handovers
+from dtapp.solve.neighbourhood import Led, Neighbourhood, RepairState
+from dtapp.solve.roundtrip import handover_end
 
 WALKS = 20
 """Random walks tried per missing UAV before the growth stops."""

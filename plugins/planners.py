@@ -2,7 +2,7 @@
 
 ``sfipp-st`` is the compiled search (one Taichi kernel call per leg); ``sfipp-st-reference``
 the pure-Python reference that specifies it, for tests and reading. Both are leg planners
-(:data:`dtapp.roundtrip.LegPlanner`); :func:`dtapp.roundtrip.plan_roundtrip` composes them
+(:data:`dtapp.search.planner.LegPlanner`); :func:`dtapp.solve.roundtrip.plan_roundtrip` composes them
 into a UAV's mission.
 """
 
@@ -10,17 +10,17 @@ from __future__ import annotations
 
 from dtapp.hookspecs import hookimpl
 from dtapp.registry import Registry
-from dtapp.roundtrip import LegPlanner
+from dtapp.search.planner import LegPlanner
 
 
 def _kernel() -> LegPlanner:
-    from dtapp.sfipp import plan_leg_kernel
+    from dtapp.search.sfipp import plan_leg_kernel
 
     return plan_leg_kernel
 
 
 def _reference() -> LegPlanner:
-    from dtapp.sfipp_reference import plan_leg_reference
+    from dtapp.search.sfipp_reference import plan_leg_reference
 
     return plan_leg_reference
 

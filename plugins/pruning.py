@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dtapp.hookspecs import hookimpl
-from dtapp.pruning import OFFSETS, SECTORS, PruningTable
 from dtapp.registry import Registry
+from dtapp.search.pruning import OFFSETS, SECTORS, PruningTable
 
 
 def directional_keep() -> NDArray[np.bool_]:

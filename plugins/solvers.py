@@ -7,13 +7,13 @@ from dtapp.registry import Registry
 
 
 def _iicr() -> object:
-    from dtapp.solver import solve_iicr
+    from dtapp.solve.iicr import solve_iicr
 
     return solve_iicr
 
 
 def _pp() -> object:
-    from dtapp.solver import solve_pp
+    from dtapp.solve.pp import solve_pp
 
     return solve_pp
 

@@ -244,7 +244,7 @@ def test_help_does_not_start_taichi() -> None:
 
 
 def test_written_files_get_the_usual_mode(tmp_path: Path) -> None:
-    from dtapp.atomic import write_text_atomic
+    from dtapp.formats.atomic import write_text_atomic
 
     target = tmp_path / "out.json"
     write_text_atomic(target, "{}")
@@ -252,3 +252,30 @@ def test_written_files_get_the_usual_mode(tmp_path: Path) -> None:
     os.umask(mask)
     assert target.read_text() == "{}"
     assert target.stat().st_mode & 0o777 == 0o666 & ~mask  # not the temp file's 0o600
+
+
+def test_plan_check_validates_the_written_plan(tmp_path: Path, files: tuple[Path, Path]) -> None:
+    out = tmp_path / "plan.json"
+    r = dtapp("plan", str(files[0]), "-o", str(out), "--check", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("valid: 1/1 UAVs planned, 0 conflicting pairs")
+
+
+def test_validate_example_checks_a_plan_of_the_built_in_example(tmp_path: Path) -> None:
+    out = tmp_path / "plan.json"
+    r = dtapp("plan", "--example", "mcs-10", "-o", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    r = dtapp("validate", "--example", "mcs-10", str(out))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("valid: 10/10 UAVs planned")
+    # the same plan checked against another scenario breaks the rules: exit 1
+    wrong = dtapp("validate", "--example", "mcs-100", str(out))
+    assert wrong.returncode == 1 and "INVALID" in wrong.stdout
+
+
+def test_validate_needs_two_files_without_example(files: tuple[Path, Path]) -> None:
+    r = dtapp("validate", str(files[1]))
+    assert r.returncode == 2
+    assert r.stderr.strip() == "dtapp: error: validate: give a scenario file and a solution file"
+    r = dtapp("validate", "--example", "mcs-10", str(files[0]), str(files[1]))
+    assert r.returncode == 2 and "give the solution file alone" in r.stderr

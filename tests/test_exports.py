@@ -25,10 +25,10 @@ from dtapp.cli import main
 from dtapp.config import PlanConfig
 from dtapp.exports.f3548 import deconflicting_buffer, f3548_document
 from dtapp.exports.sampling import positions_at, sample_times, wait_time
+from dtapp.formats import parse_solution
 from dtapp.geodesy import LocalFrame, parse_time_origin, relative_time
-from dtapp.io import parse_solution
 from dtapp.model import Scenario, Solution
-from dtapp.solver import plan
+from dtapp.solve.planning import plan
 from tests import builders as b
 
 GEO = {"lat": 47.3769, "lng": 8.5417, "alt_m": 420.0}

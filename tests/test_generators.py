@@ -12,8 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from dtapp import jsontext
-from dtapp.io import parse_scenario, save_scenario, scenario_to_json
+from dtapp.formats import jsontext, parse_scenario, save_scenario, scenario_to_json
 from dtapp.model import Scenario, octile3d
 from dtapp.plugins import generators
 from dtapp.registry import Registry

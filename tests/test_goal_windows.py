@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from dtapp.goal_windows import _approach_end, blocked_arrivals, first_clear, merge_open
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import PLAN_MARGIN
+from dtapp.search.goal_windows import _approach_end, blocked_arrivals, first_clear, merge_open
 
 
 def segments_of(rows: list[tuple[int, float, float, list[float], list[float]]]) -> Segments:

@@ -9,12 +9,18 @@ import numpy as np
 import pytest
 
 from dtapp import parse_scenario, validate
-from dtapp.handover_clashes import _Flights, handover_clashes, handover_order, neighbouring_group
 from dtapp.kernels.distance_field import distance_field
-from dtapp.landmarks import hub_landmarks
 from dtapp.model import Scenario
-from dtapp.roundtrip import search_space
-from dtapp.solver import plan, priority_order
+from dtapp.search.landmarks import hub_landmarks
+from dtapp.search.planner import search_space
+from dtapp.solve.handover_clashes import (
+    _Flights,
+    handover_clashes,
+    handover_order,
+    neighbouring_group,
+)
+from dtapp.solve.planning import plan
+from dtapp.solve.priority import priority_order
 from tests import builders as b
 from tests.test_solver import REF, solve
 

@@ -11,9 +11,9 @@ import pytest
 
 from dtapp import PlanConfig, plan, validate
 from dtapp.cli import main
+from dtapp.formats import load_scenario
 from dtapp.geodesy import LocalFrame
 from dtapp.imports.voxels import boxes_to_mask, mask_to_boxes, points_in_rings
-from dtapp.io import load_scenario
 from dtapp.model import Scenario
 
 FIXTURES = Path(__file__).parent / "fixtures" / "imports"

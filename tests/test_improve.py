@@ -1,4 +1,4 @@
-"""The flowtime improvement after the first conflict-free plan (:mod:`dtapp.improve`)."""
+"""The flowtime improvement after the first conflict-free plan (:mod:`dtapp.solve.improve`)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,10 @@ import pytest
 
 from dtapp import parse_scenario, validate
 from dtapp.config import PlanConfig
-from dtapp.improve import IMPROVE_SIZE, IMPROVE_TRIES, delay_neighbourhood, pick_delayed
 from dtapp.model import Scenario, Solution
-from dtapp.solver import plan, solve_iicr
+from dtapp.solve.iicr import solve_iicr
+from dtapp.solve.improve import IMPROVE_SIZE, IMPROVE_TRIES, delay_neighbourhood, pick_delayed
+from dtapp.solve.planning import plan
 from tests import builders as b
 
 REF = PlanConfig(planner="sfipp-st-reference", max_traffic_wait=40.0, time_limit=20.0)

@@ -9,20 +9,21 @@ import numpy as np
 import pytest
 
 from dtapp import parse_scenario
+from dtapp.check import validate
 from dtapp.config import PlanConfig
 from dtapp.kernels.distance_field import UNREACHABLE, FieldBuilder, distance_field
-from dtapp.landmarks import (
+from dtapp.plugins.pruning import directional, no_pruning
+from dtapp.search.landmarks import (
     distance_field_reference,
     goal_field_reference,
     hub_landmarks,
 )
-from dtapp.legs import LegRequest, SearchOptions, heuristic_time
-from dtapp.plugins.pruning import directional, no_pruning
-from dtapp.roundtrip import plan_roundtrip, search_space
-from dtapp.sfipp import plan_leg_kernel
-from dtapp.sfipp_reference import plan_leg_reference
-from dtapp.solver import plan
-from dtapp.validate import validate
+from dtapp.search.legs import LegRequest, SearchOptions, heuristic_time
+from dtapp.search.planner import search_space
+from dtapp.search.sfipp import plan_leg_kernel
+from dtapp.search.sfipp_reference import plan_leg_reference
+from dtapp.solve.planning import plan
+from dtapp.solve.roundtrip import plan_roundtrip
 from tests import builders as b
 from tests.search_helpers import static_distances
 

@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dtapp import ScenarioError, SolutionError, parse_scenario, parse_solution
-from dtapp.jsontext import JsonSyntaxError, loads
+from dtapp.formats.jsontext import JsonSyntaxError, loads
 from tests import builders as b
 
 scalars = (

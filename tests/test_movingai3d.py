@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from dtapp import parse_scenario
-from dtapp.legs import LegRequest, SearchOptions
 from dtapp.plugins.pruning import no_pruning
-from dtapp.roundtrip import search_space
-from dtapp.sfipp import plan_leg_kernel
+from dtapp.search.legs import LegRequest, SearchOptions
+from dtapp.search.planner import search_space
+from dtapp.search.sfipp import plan_leg_kernel
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "movingai3d"
 QUERIES = 40

@@ -14,8 +14,8 @@ from dtapp.config import PlanConfig
 from dtapp.model import Scenario, UavPath
 from dtapp.plugin_manager import collect_parts, get_plugin_manager
 from dtapp.plugins import neighbourhoods as nb
-from dtapp.repair import Led, RepairState
-from dtapp.solver import solve_iicr
+from dtapp.solve.iicr import solve_iicr
+from dtapp.solve.neighbourhood import Led, RepairState
 from tests import builders as b
 
 REF = PlanConfig(planner="sfipp-st-reference", max_traffic_wait=40.0, time_limit=20.0)

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from dtapp import parse_scenario
-from dtapp.legs import SearchOptions
 from dtapp.plugin_manager import collect_parts, get_plugin_manager
-from dtapp.roundtrip import plan_roundtrip, search_space
+from dtapp.search.legs import SearchOptions
+from dtapp.search.planner import search_space
+from dtapp.solve.roundtrip import plan_roundtrip
 from tests import builders as b
 from tests.search_helpers import validate_alone
 

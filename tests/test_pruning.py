@@ -7,7 +7,7 @@ import pytest
 
 from dtapp.plugin_manager import collect_parts, get_plugin_manager
 from dtapp.plugins.pruning import directional_keep
-from dtapp.pruning import OFFSETS, SECTORS, PruningTable, sector_index
+from dtapp.search.pruning import OFFSETS, SECTORS, PruningTable, sector_index
 
 
 def algorithm2(goal: tuple[int, int, int], nb: tuple[int, int, int]) -> bool:

@@ -1,4 +1,4 @@
-"""The safe flight interval table (dtapp.kernels.sfi, dtapp.intervals) by hand and at random.
+"""The safe flight interval table (dtapp.kernels.sfi, dtapp.search.intervals) by hand and at random.
 
 Semantics (the paper's Definition 4 with FORMATS.md rule 4): an NFZ active on the closed
 ``[ts, te]`` blocks its voxels exactly there; a voxel's safe intervals are the closed pieces
@@ -19,13 +19,13 @@ from numpy.typing import NDArray
 
 import tests.builders as b
 from dtapp import parse_scenario
-from dtapp.intervals import safe_intervals
 from dtapp.kernels import sfi
 from dtapp.kernels.sfi import (
     SafeIntervals,
     build_safe_intervals,
     build_safe_intervals_reference,
 )
+from dtapp.search.intervals import safe_intervals
 
 INF = np.inf
 NO_BOXES = np.zeros((0, 6), np.int64)
@@ -407,7 +407,7 @@ def test_table_arrays_are_read_only() -> None:
 
 def test_importing_does_not_start_taichi() -> None:
     code = (
-        "import dtapp.intervals, dtapp.kernels.sfi, dtapp.kernels.runtime as r, sys; "
+        "import dtapp.search.intervals, dtapp.kernels.sfi, dtapp.kernels.runtime as r, sys; "
         "assert not r.is_initialised() and 'taichi' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dtapp import ScenarioError, load_scenario, parse_scenario, save_scenario, scenario_to_json
-from dtapp.jsontext import loads
+from dtapp.formats.jsontext import loads
 from tests import builders as b
 
 

@@ -12,20 +12,21 @@ import numpy as np
 import pytest
 
 from dtapp import parse_scenario
-from dtapp.goal_windows import goal_blocks
 from dtapp.kernels import sfipp as ksfipp
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import SoftObstacles
 from dtapp.kernels.traffic import TrafficIndex
-from dtapp.landmarks import LandmarkTable, hub_landmarks
-from dtapp.legs import LegRequest, LegResult, SearchOptions, SearchSpace, heuristic_time
 from dtapp.model import Scenario, UavPath
 from dtapp.plugins.pruning import directional, directional_paper, no_pruning
-from dtapp.pruning import OFFSETS
-from dtapp.roundtrip import LegPlanner, plan_roundtrip, search_space
+from dtapp.search.goal_windows import goal_blocks
+from dtapp.search.landmarks import LandmarkTable, hub_landmarks
+from dtapp.search.legs import LegRequest, LegResult, SearchOptions, SearchSpace, heuristic_time
+from dtapp.search.planner import LegPlanner, search_space
+from dtapp.search.pruning import OFFSETS
+from dtapp.search.sfipp import compiled_search, plan_leg_kernel, traffic_index
+from dtapp.search.sfipp_reference import plan_leg_reference
 from dtapp.segments import path_segments
-from dtapp.sfipp import compiled_search, plan_leg_kernel, traffic_index
-from dtapp.sfipp_reference import plan_leg_reference
+from dtapp.solve.roundtrip import plan_roundtrip
 from tests import builders as b
 from tests.search_helpers import static_distances, validate_alone
 from tests.test_sfipp_traffic import check_all

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from dtapp import parse_scenario
-from dtapp.legs import LegRequest, SearchOptions
 from dtapp.plugins.pruning import directional, directional_paper, no_pruning
-from dtapp.roundtrip import plan_roundtrip, search_space
-from dtapp.sfipp_reference import plan_leg_reference
+from dtapp.search.legs import LegRequest, SearchOptions
+from dtapp.search.planner import search_space
+from dtapp.search.sfipp_reference import plan_leg_reference
+from dtapp.solve.roundtrip import plan_roundtrip
 from tests import builders as b
 from tests.search_helpers import static_distances, validate_alone
 

@@ -11,13 +11,14 @@ import pytest
 from dtapp import parse_scenario, validate
 from dtapp.kernels.occupancy import SoftObstacles
 from dtapp.kernels.traffic import LATE_MARGIN, TrafficIndex
-from dtapp.legs import SearchOptions
 from dtapp.model import Scenario, Solution, UavPath
 from dtapp.plugins.pruning import directional, no_pruning
-from dtapp.roundtrip import plan_roundtrip, search_space, until_handover_end
+from dtapp.search.legs import SearchOptions
+from dtapp.search.planner import search_space
+from dtapp.search.sfipp import plan_leg_kernel
+from dtapp.search.sfipp_reference import plan_leg_reference
 from dtapp.segments import path_segments
-from dtapp.sfipp import plan_leg_kernel
-from dtapp.sfipp_reference import plan_leg_reference
+from dtapp.solve.roundtrip import plan_roundtrip, until_handover_end
 from tests import builders as b
 
 NONE = SearchOptions(no_pruning())

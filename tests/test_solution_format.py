@@ -76,7 +76,7 @@ def test_out_of_range_coordinates_and_duplicate_stats_keys() -> None:
         SolutionError, match=r"^paths\[0\]\.waypoints\[0\]\[0\]: must be an integer of"
     ):
         parse_solution(data)
-    from dtapp.jsontext import loads
+    from dtapp.formats.jsontext import loads
 
     text = '{"format": "dtapp-solution/1", "status": "solved", "paths": [], '
     with pytest.raises(SolutionError, match=r"^stats\.conflicts: key given more than once"):

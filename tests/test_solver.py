@@ -8,10 +8,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from dtapp import parse_scenario, roundtrip, validate
+from dtapp import parse_scenario, validate
 from dtapp.config import PlanConfig
 from dtapp.model import Scenario, Solution, UavPath
-from dtapp.solver import plan, priority_order
+from dtapp.solve import roundtrip
+from dtapp.solve.planning import plan
+from dtapp.solve.priority import priority_order
 from tests import builders as b
 
 REF = PlanConfig(planner="sfipp-st-reference", max_traffic_wait=40.0, time_limit=20.0)
@@ -239,12 +241,12 @@ def test_time_limit_bounds_the_initial_plan_too() -> None:
 def test_capped_leg_searches_retried_give_the_same_plan(monkeypatch: pytest.MonkeyPatch) -> None:
     # with a tiny first cap every leg search stops and is retried with 4x the cap: the plan
     # is the one a single uncapped search gives
-    from dtapp import solver
+    from dtapp.solve import run
 
     s = two_hub_fleet(seed=4, count=6)
     config = PlanConfig(seed=2, max_iterations=3)
     whole = plan(s, config)
-    monkeypatch.setattr(solver, "FIRST_EXPANSION_CAP", 2)
+    monkeypatch.setattr(run, "FIRST_EXPANSION_CAP", 2)
     capped = plan(s, config)
     assert capped.status == whole.status and validate(s, capped).valid == validate(s, whole).valid
     for p, q in zip(whole.paths, capped.paths, strict=True):
@@ -279,7 +281,7 @@ def test_a_busy_delivery_delays_the_takeoff_to_its_clear_window(
 ) -> None:
     s = window_scenario()
     kept: list[float] = []
-    try_window = roundtrip._window_takeoff
+    try_window = roundtrip.window_takeoff
 
     def spy(*args: Any) -> Any:
         leg, spent = try_window(*args)
@@ -287,7 +289,7 @@ def test_a_busy_delivery_delays_the_takeoff_to_its_clear_window(
             kept.append(float(leg.times[0]))
         return leg, spent
 
-    monkeypatch.setattr(roundtrip, "_window_takeoff", spy)
+    monkeypatch.setattr(roundtrip, "window_takeoff", spy)
     window = solve(s, planner=planner, max_iterations=0)
     assert len(kept) == 1 and kept[0] - 2.0 > 10.0  # u's try, taken off late, was kept
     full = solve(s, planner=planner, max_iterations=0, window_takeoff=False)

@@ -10,7 +10,7 @@ import pytest
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import SoftObstacles, ball_exit, hover_entry, move_window
 from dtapp.kernels.traffic import EXITS, TrafficIndex, probe_geometry, probe_queries
-from dtapp.sfipp_reference import _Traffic
+from dtapp.search.reference_traffic import ReferenceTraffic
 
 
 def random_case(rng: np.random.Generator) -> list[float]:
@@ -87,7 +87,7 @@ def test_queries_match_the_reference(seed: int) -> None:
     soft.insert(5, seg)
     index.insert(5, seg)
     me_r = 0.6
-    ref = _Traffic(soft, 0, me_r, 1.0)
+    ref = ReferenceTraffic(soft, 0, me_r, 1.0)
     cases = []
     for _ in range(200):
         here = rng.integers(0, 8, 3)

@@ -8,8 +8,8 @@ from typing import Any
 import pytest
 
 from dtapp import parse_scenario, parse_solution, validate
+from dtapp.check import ValidationReport
 from dtapp.kernels.conflicts import find_conflicts, find_conflicts_reference
-from dtapp.validate import ValidationReport
 from tests import builders as b
 
 CHECKERS = {"taichi": find_conflicts, "reference": find_conflicts_reference}

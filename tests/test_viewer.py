@@ -16,7 +16,7 @@ import pytest
 
 from dtapp.boxes import mask_to_boxes as merge_boxes
 from dtapp.cli import main
-from dtapp.io import parse_scenario, parse_solution
+from dtapp.formats import parse_scenario, parse_solution
 from dtapp.viewer import html as viewer_html
 from dtapp.viewer.scene import build_scene, simplify_path
 from tests import builders as b

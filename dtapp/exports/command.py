@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from dtapp import argtypes
+from dtapp.cli import argtypes
 
 if TYPE_CHECKING:
     from dtapp.model import Scenario, UavPath
@@ -80,8 +80,8 @@ def _common(parser: argparse.ArgumentParser, output: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the chosen export; 0 when its files were written."""
-    from dtapp.atomic import write_text_atomic
     from dtapp.errors import DtappError
+    from dtapp.formats.atomic import write_text_atomic
     from dtapp.geodesy import local_frame
 
     scenario, paths = _load(args)
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
         _done(args, f"{len(paths)} trajectories, {text.count(chr(10)) - 1} samples")
     else:
         from dtapp.exports.qgc import qgc_mission
-        from dtapp.jsontext import dumps
+        from dtapp.formats.jsontext import dumps
 
         frame = local_frame(scenario.grid, what)
         folder = Path(args.output)
@@ -134,11 +134,11 @@ def run(args: argparse.Namespace) -> int:
 
 def _load(args: argparse.Namespace) -> tuple[Scenario, list[UavPath]]:
     """The scenario and the solution's paths, checked for what the export needs."""
+    from dtapp.check import validate
     from dtapp.errors import DtappError
     from dtapp.exports.sampling import check_motion
+    from dtapp.formats import load_scenario, load_solution
     from dtapp.geodesy import local_frame
-    from dtapp.io import load_scenario, load_solution
-    from dtapp.validate import validate
 
     scenario = load_scenario(args.scenario)
     if args.kind in ("f3548", "qgc"):
@@ -174,8 +174,8 @@ def _load(args: argparse.Namespace) -> tuple[Scenario, list[UavPath]]:
 
 
 def _write_one(output: str, text: str) -> None:
-    from dtapp.atomic import write_text_atomic
     from dtapp.errors import DtappError
+    from dtapp.formats.atomic import write_text_atomic
 
     if output == "-":
         sys.stdout.write(text)

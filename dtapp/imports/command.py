@@ -2,7 +2,7 @@
 
 ``dtapp import cityjson|movingai|movingai3d FILE -o OUT`` writes a new map;
 ``dtapp import geojson-nfz ZONES --scenario BASE -o OUT`` adds no-fly zones to a scenario.
-The scenario is checked by :func:`dtapp.io.parse_scenario` before it is written (atomically;
+The scenario is checked by :func:`dtapp.formats.parse_scenario` before it is written (atomically;
 ``-o -`` writes to stdout). The kinds' defaults are documented in their modules.
 """
 
@@ -12,7 +12,7 @@ import argparse
 import sys
 from typing import Any
 
-from dtapp import argtypes
+from dtapp.cli import argtypes
 from dtapp.errors import DtappError
 
 
@@ -91,9 +91,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the chosen import; 0 when the scenario was written."""
-    from dtapp import jsontext
-    from dtapp.atomic import write_text_atomic
-    from dtapp.io import parse_scenario, scenario_to_json
+    from dtapp.formats import jsontext, parse_scenario, scenario_to_json
+    from dtapp.formats.atomic import write_text_atomic
 
     notes: list[str] = []
     scenario = _build(args, notes)
@@ -144,8 +143,8 @@ def _build(args: argparse.Namespace, notes: list[str]) -> Any:
         from dtapp.imports.movingai3d import import_movingai3d
 
         return import_movingai3d(args.file, voxel_size=args.voxel_size, name=args.name)
+    from dtapp.formats import load_scenario
     from dtapp.imports.geojson_nfz import merge_geojson_nfz
-    from dtapp.io import load_scenario
 
     result = merge_geojson_nfz(args.file, load_scenario(args.scenario))
     notes.extend(f"{args.file}: {line}: skipped" for line in result.skipped)

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from dtapp.boxes import boxes_to_mask, mask_to_boxes
 from dtapp.errors import DtappError
-from dtapp.io import MAX_VOXELS
+from dtapp.formats.scenario import MAX_VOXELS
 
 __all__ = ["boxes_to_mask", "check_grid_size", "height_layers", "mask_to_boxes", "points_in_rings"]
 

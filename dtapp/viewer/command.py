@@ -13,7 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from dtapp import argtypes
+from dtapp.cli import argtypes
 from dtapp.errors import DtappError
 
 HTML_SUFFIXES = (".html", ".htm")
@@ -50,7 +50,7 @@ def output_kind(output: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Draw the scenario (and plan) into ``args.output``; 0 when it was written."""
-    from dtapp.io import load_scenario, load_solution
+    from dtapp.formats import load_scenario, load_solution
     from dtapp.viewer.scene import build_scene
 
     kind = output_kind(args.output)

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp.atomic import atomic_path
+from dtapp.formats.atomic import atomic_path
 from dtapp.viewer.scene import Scene
 
 DPI = 100

@@ -164,7 +164,7 @@ def build_scene(
     warnings: list[str] = []
     summary = f"{len(fleet)} UAVs, no plan"
     if solution is not None:
-        from dtapp.validate import validate
+        from dtapp.check import validate
 
         report = validate(scenario, solution)
         warnings.extend(report.warnings)

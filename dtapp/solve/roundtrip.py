@@ -8,63 +8,23 @@ each instant an NFZ closes after it. Each leg search then starts airborne at a k
 which keeps the safe-interval dominance exact (an earlier arrival always dominates).
 Outbound missions have one leg and end on arrival.
 
-**Window take-off** (``SearchOptions.window_takeoff``, an improvement on the paper): when the
-other UAVs' traffic at the delivery blocks every conflict-free arrival until an instant ``F``
-later than the earliest flight could arrive (:mod:`dtapp.goal_windows`), the outbound leg is
-first tried with a take-off delayed on the ground to ``F`` minus the shortest static flight
-time, under a small expansion cap, then likewise for the next two clear windows. A
-conflict-free path arriving before its window closes is kept: no conflict-free arrival is
-earlier than ``F``, so one kept from the first window is at most that window's length later
-than the earliest (from a later window there is no such bound). Any other outcome falls back
-to the full search from ``t_init``. Without it, the search must
-expand every conflict-free state that could reach the delivery before ``F`` (hundreds of
-thousands for a delivery next to a busy hub) before it finds a path that waits them out.
-
-The same option covers the hub: when the best outbound path found meets another UAV
-before it can be clear of the hub (within ``(r + max r + buffer) / v`` of its take-off),
-the leg is tried again taken off in each of the
-hub's next clear windows that is long enough to fly clear (up to :data:`HUB_TRIES`, under
-the same cap); the first conflict-free one is kept. The leg search's own ground take-offs
-are the first few instants traffic leaves the hub within its traffic-wait horizon; at a
-saturated depot every one of them can be followed by another take-off or landing before
-the UAV is clear.
+The take-off may also be delayed to a clear window at the delivery or the hub
+(:mod:`dtapp.solve.takeoff`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import TypeAlias
 
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp.goal_windows import first_clear, goal_blocks, nearby_traffic
-from dtapp.intervals import safe_intervals
-from dtapp.kernels.conflicts import ConflictIndex, Segments
-from dtapp.kernels.occupancy import SoftObstacles
-from dtapp.kernels.traffic import TrafficIndex
-from dtapp.legs import LegRequest, LegResult, SearchOptions, SearchSpace, heuristic_time
 from dtapp.model import Scenario, UavPath
-from dtapp.tolerances import SEPARATION_TOL
-
-SoftStore: TypeAlias = TrafficIndex | SoftObstacles
-"""The other UAVs' paths: the compiled index (what the solvers keep) or the NumPy store."""
-
-LegPlanner = Callable[[SearchSpace, LegRequest, SearchOptions, SoftStore | None, int], LegResult]
-"""``(space, request, options, soft obstacles, the UAV's own row) -> LegResult``; a planner
-takes either store."""
-
-
-def search_space(scenario: Scenario) -> SearchSpace:
-    """The static search data of a scenario (free voxels, safe flight intervals)."""
-    return SearchSpace(
-        free=~scenario.obstacle_mask,
-        intervals=safe_intervals(scenario),
-        voxel_size=scenario.grid.voxel_size,
-        corner_cutting=scenario.grid.corner_cutting,
-    )
+from dtapp.search.goal_windows import goal_blocks
+from dtapp.search.legs import LegRequest, LegResult, SearchOptions, SearchSpace, heuristic_time
+from dtapp.search.planner import LegPlanner, SoftStore
+from dtapp.solve.takeoff import hub_takeoff, window_takeoff
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,7 +36,7 @@ class RoundtripResult:
     expanded: int
     legs_planned: int
     conflicts: int = 0
-    """Soft conflicts of the path (sum over its legs, see :mod:`dtapp.sfipp_reference`)."""
+    """Soft conflicts of the path (sum over its legs, see :mod:`dtapp.search.sfipp_reference`)."""
     return_conflicts: int = 0
     """Those of its return leg (0 for outbound missions)."""
     stopped: bool = False
@@ -144,7 +104,7 @@ def plan_roundtrip(
             # the blocks are the same for every take-off: computed once for all the tries
             blocks = goal_blocks(soft, vs, request, row)
             request = replace(request, goal_blocks=blocks)
-            out, spent = _window_takeoff(
+            out, spent = window_takeoff(
                 space, request, blocks, h_out, out_options, leg_planner, soft, row
             )
             expanded += spent
@@ -152,7 +112,7 @@ def plan_roundtrip(
             out = leg_planner(space, request, out_options, soft, row)
             expanded += out.expanded
             if options.window_takeoff and soft is not None and out.found and out.conflicts:
-                retry, spent = _hub_takeoff(
+                retry, spent = hub_takeoff(
                     space, request, out, h_out, out_options, leg_planner, soft, row
                 )
                 expanded += spent
@@ -251,120 +211,6 @@ def _return_request(scenario: Scenario, row: int, arrival: float, takeoff: float
         latest_arrival_endurance=takeoff + _limit(fleet.endurance[row]),
         radius=float(fleet.radius[row]),
     )
-
-
-WINDOW_EXPANSIONS = 50_000
-"""Expansion cap of each window take-off try (see the module docstring)."""
-WINDOW_TRIES = 3
-"""Clear windows tried, in order, before the full search."""
-
-
-def _window_takeoff(
-    space: SearchSpace,
-    request: LegRequest,
-    blocks: NDArray[np.float64],
-    flight: float,
-    options: SearchOptions,
-    leg_planner: LegPlanner,
-    soft: SoftStore,
-    row: int,
-) -> tuple[LegResult | None, int]:
-    """The outbound leg taken off for one of the delivery's first clear windows (``blocks``:
-    its blocked arrivals), or ``None`` (not tried: the earliest arrival is not blocked; or
-    none kept), and the expansions."""
-    earliest = request.depart + flight
-    opens = first_clear(blocks, earliest)
-    if opens <= earliest:
-        return None, 0
-    capped = replace(options, max_expansions=min(options.max_expansions, WINDOW_EXPANSIONS))
-    spent = 0
-    for _ in range(WINDOW_TRIES):
-        if opens > request.latest_arrival:
-            break
-        later = blocks[blocks[:, 0] >= opens]
-        closes = float(later[0, 0]) if len(later) else math.inf
-        leg = leg_planner(space, replace(request, depart=opens - flight), capped, soft, row)
-        spent += leg.expanded
-        if leg.found and leg.conflicts == 0 and leg.arrival < closes:
-            return leg, spent
-        if not len(later):
-            break
-        opens = float(later[0, 1])
-    return None, spent
-
-
-HUB_TRIES = 6
-"""Clear windows of the hub tried, in order, after a take-off into traffic."""
-
-
-def _hub_takeoff(
-    space: SearchSpace,
-    request: LegRequest,
-    best: LegResult,
-    flight: float,
-    options: SearchOptions,
-    leg_planner: LegPlanner,
-    soft: SoftStore,
-    row: int,
-) -> tuple[LegResult | None, int]:
-    """The outbound leg taken off in one of the hub's next clear windows, when the best path
-    found (``best``) meets another UAV before it can be clear of the hub; ``None`` when
-    not tried or none conflict-free; and the expansions.
-
-    The leg search offers a take-off at the first few instants nearby traffic leaves the hub
-    within its traffic-wait horizon; at a saturated depot those can all be followed by
-    someone's take-off or landing before the UAV is clear. The hub's clear windows (the
-    instants nobody is near it, :func:`dtapp.goal_windows.blocked_arrivals` with no wait and
-    no approach) that are long enough for the UAV to fly clear are tried instead, each
-    under the window take-off's expansion cap."""
-    vs = space.voxel_size
-    takeoff = float(best.times[0])
-    smallest = float(soft.radius.min()) if len(soft.radius) else 0.0
-    largest = float(soft.radius.max()) if len(soft.radius) else 0.0
-    clear = (request.radius + smallest + soft.safety_buffer) / request.speed
-    away = (request.radius + largest + soft.safety_buffer) / request.speed
-    if not _meets_traffic_before(best, takeoff + away, soft, row, vs, request.radius):
-        return None, 0  # its conflicts are further on
-    blocks = goal_blocks(soft, vs, replace(request, goal=request.start, goal_wait=0.0), row)
-    capped = replace(options, max_expansions=min(options.max_expansions, WINDOW_EXPANSIONS))
-    closes = np.append(blocks[1:, 0], math.inf)
-    spent = tries = 0
-    for opens, shut in zip(blocks[:, 1].tolist(), closes.tolist(), strict=True):
-        if opens <= takeoff or shut - opens < clear:
-            continue
-        if opens + flight > request.latest_arrival or tries == HUB_TRIES:
-            break
-        tries += 1
-        leg = leg_planner(space, replace(request, depart=opens), capped, soft, row)
-        spent += leg.expanded
-        if leg.found and leg.conflicts == 0:
-            return leg, spent
-    return None, spent
-
-
-def _meets_traffic_before(
-    leg: LegResult, until: float, soft: SoftStore, row: int, vs: float, radius: float
-) -> bool:
-    """Whether ``leg`` comes too close to another UAV before ``until`` (FORMATS.md rule 5)."""
-    early = (leg.times[:-1] < until) & (leg.times[1:] > leg.times[:-1])
-    own = Segments(
-        np.full(int(early.sum()), row, np.int32),
-        leg.times[:-1][early],
-        leg.times[1:][early],
-        leg.cells[:-1][early] * vs,
-        leg.cells[1:][early] * vs,
-    )
-    start = leg.cells[0] * vs
-    flown = float(np.max(np.linalg.norm(own.p1 - start, axis=1), initial=0.0))
-    others = nearby_traffic(soft, start, radius + flown)
-    live = (others.uav != row) & (others.t1 > others.t0)
-    others = Segments(
-        others.uav[live], others.t0[live], others.t1[live], others.p0[live], others.p1[live]
-    )
-    if not len(own) or not len(others):
-        return False
-    index = ConflictIndex(others, soft.radius, soft.safety_buffer, SEPARATION_TOL)
-    return len(index.query(own, radius, exclude=row).a) > 0
 
 
 def _reason(leg: LegResult, which: str) -> str:

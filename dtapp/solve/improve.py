@@ -24,8 +24,18 @@ So every plan the phase passes through is conflict-free, and the flowtime never 
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 from numpy.typing import NDArray
+
+from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs
+from dtapp.model import lower_bound_times
+from dtapp.solve.bookkeeping import conflict_index
+from dtapp.solve.free_flights import FreeFlights
+from dtapp.solve.repair import Delayed, repair
+from dtapp.solve.report import flowtime
+from dtapp.solve.run import Run
 
 IMPROVE_EXPANSIONS = 5_000
 """Expansions a replanned UAV's search may take in the improvement phase; a search that
@@ -61,3 +71,78 @@ def pick_delayed(
 def delay_neighbourhood(seed: int, in_the_way: list[int]) -> list[int]:
     """``seed`` and the first ``IMPROVE_SIZE - 1`` UAVs in its way."""
     return [seed, *(row for row in in_the_way if row != seed)][:IMPROVE_SIZE]
+
+
+class Improvement:
+    """The flowtime phase on a conflict-free plan."""
+
+    def __init__(
+        self,
+        run: Run,
+        index: ConflictIndex,
+        free: FreeFlights,
+        no_pairs: ConflictPairs,
+        order: list[int],
+        flowtime: float,
+    ) -> None:
+        self.run = run
+        self.index = index
+        self.free = free
+        self.no_pairs = no_pairs
+        self.order = order
+        self.flowtime = flowtime
+        """The current plan's flowtime."""
+        fleet = run.scenario.fleet
+        self.bound = lower_bound_times(fleet, run.scenario.grid.voxel_size)
+        self.excess = np.zeros(len(fleet))
+        for row in run.paths:
+            self._update(row)
+        self.failures = np.zeros(len(fleet), np.int64)
+        self.iterations = 0
+        self.accepted = 0
+        self.history: list[tuple[float, float]] = []
+        """Planning seconds and flowtime after each kept improvement."""
+
+    def _update(self, row: int) -> None:
+        # the flowtime above the free flight's once that is known, else above the bound
+        alone = self.free.known(row)
+        end = self.run.paths[row].times[-1]
+        if alone is not None:
+            self.excess[row] = max(end - alone.times[-1], 0.0)
+        else:
+            self.excess[row] = end - self.run.scenario.fleet.t_init[row] - self.bound[row]
+
+    def steps(self, until: float) -> Iterator[bool]:
+        """Improvement iterations until ``until`` (planning seconds), the iteration cap, or
+        no UAV left to draw; yields whether each iteration's new paths were kept."""
+        run = self.run
+        cap = run.config.max_iterations
+        while run.elapsed() < until and (cap is None or self.iterations < cap):
+            seed = pick_delayed(self.excess, self.failures, run.rng)
+            if seed is None:
+                return
+            alone = self.free.path(seed)
+            if alone is None or alone.times[-1] >= run.paths[seed].times[-1] - GAIN_TOL:
+                self.excess[seed] = 0.0  # as fast as it would be alone: nothing to gain
+                continue
+            self._update(seed)
+            self.iterations += 1
+            chosen = delay_neighbourhood(seed, self.free.blockers(self.index, seed))
+            _, accepted = repair(
+                run,
+                self.index,
+                self.no_pairs,
+                chosen,
+                self.order,
+                Delayed(seed, IMPROVE_EXPANSIONS, GAIN_TOL),
+            )
+            if accepted:
+                self.accepted += 1
+                self.index = conflict_index(run)
+                for row in chosen:
+                    self._update(row)
+                self.flowtime = flowtime(run.scenario, run.paths)
+                self.history.append((run.elapsed(), self.flowtime))
+            else:
+                self.failures[seed] += 1
+            yield accepted

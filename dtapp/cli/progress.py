@@ -37,7 +37,7 @@ class StderrBars:
 
 
 class RichProgress(StderrBars):
-    """A :class:`dtapp.solver.Progress` drawn with rich on stderr (nothing when ``quiet``)."""
+    """A :class:`dtapp.solve.run.Progress` drawn with rich on stderr (nothing when ``quiet``)."""
 
     def __init__(self, total: int, *, quiet: bool = False) -> None:
         super().__init__(

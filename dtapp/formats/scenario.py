@@ -1,43 +1,27 @@
-"""Reading and writing ``dtapp-scenario/1`` and ``dtapp-solution/1`` (FORMATS.md).
+"""Reading and writing ``dtapp-scenario/1`` (FORMATS.md).
 
 Every rule of the scenario format is checked before anything is planned; the first broken
-one raises :class:`ScenarioError` naming its JSON path. A solution is checked for its *form*
-only (:class:`SolutionError`); whether its plan is valid is :func:`dtapp.validate`'s job, so
-that a wrong plan is reported as a violation, never as an unreadable file. Files are written
-atomically.
+one raises :class:`ScenarioError` naming its JSON path. Files are written atomically.
 """
 
 from __future__ import annotations
 
 import os
 import re
-from collections.abc import Mapping
 from datetime import datetime
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp import jsontext
-from dtapp.atomic import write_text_atomic
-from dtapp.checks import INT_LIMIT, ROOT, Reader, describe, join, number_text
-from dtapp.errors import ScenarioError, SolutionError
-from dtapp.model import (
-    MISSIONS,
-    STATUSES,
-    Fleet,
-    GeoOrigin,
-    Grid,
-    NoFlyZone,
-    Scenario,
-    Solution,
-    UavPath,
-    VoxelSet,
-)
+from dtapp.errors import ScenarioError
+from dtapp.formats import jsontext
+from dtapp.formats.atomic import write_text_atomic
+from dtapp.formats.checks import ROOT, Reader, describe, join, number_text
+from dtapp.formats.reading import check_format, loads, read_text
+from dtapp.model import MISSIONS, Fleet, GeoOrigin, Grid, NoFlyZone, Scenario, VoxelSet
 
 SCENARIO_FORMAT = "dtapp-scenario/1"
-SOLUTION_FORMAT = "dtapp-solution/1"
 
 FORMAT_LIMIT_VOXELS = 2**31
 """FORMATS.md: a grid of more than 2^31 voxels is an error."""
@@ -48,43 +32,13 @@ MAX_VOXELS = 2**28
 _SCENARIO_KEYS = ("name", "grid", "time_origin", "safety_buffer", "obstacles", "no_fly_zones")
 _GRID_KEYS = ("voxel_size", "corner_cutting", "geo")
 _UAV_KEYS = ("wait", "mission", "deadline", "endurance")
-_SOLUTION_KEYS = ("scenario", "rejected", "reasons", "stats")
-
-
-def _read_text(path: str | os.PathLike[str], error: type[Exception]) -> str:
-    try:
-        return Path(path).read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise error(f"{os.fspath(path)}: not UTF-8 text") from None
-    except OSError as err:
-        raise error(f"{os.fspath(path)}: cannot read: {err.strerror or err}") from None
-
-
-def _loads(text: str, error: type[Exception]) -> Any:
-    try:
-        return jsontext.loads(text)
-    except jsontext.JsonSyntaxError as err:
-        raise error(str(err)) from None
-
-
-def _check_format(r: Reader, data: Any, expected: str) -> None:
-    """The ``format`` key is judged before anything else: it says what the rest should be."""
-    if not isinstance(data, dict):
-        raise r.fail(ROOT, f"must be an object, got {describe(data)}")
-    if "format" not in data:
-        raise r.fail("format", f"required key is missing (expected {expected!r})")
-    if data["format"] != expected:
-        raise r.fail("format", f"must be {expected!r}, got {describe(data['format'])}")
-
-
-# ----------------------------------------------------------------------------- scenario
 
 
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     """Read and check a scenario file; errors start with the file name, then the JSON path."""
-    text = _read_text(path, ScenarioError)
+    text = read_text(path, ScenarioError)
     try:
-        return parse_scenario(_loads(text, ScenarioError))
+        return parse_scenario(loads(text, ScenarioError))
     except ScenarioError as err:
         raise ScenarioError(f"{os.fspath(path)}: {err}") from None
 
@@ -92,7 +46,7 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
 def parse_scenario(data: Any, *, max_voxels: int = MAX_VOXELS) -> Scenario:
     """Check parsed JSON against ``dtapp-scenario/1`` and build the :class:`Scenario`."""
     r = Reader(ScenarioError)
-    _check_format(r, data, SCENARIO_FORMAT)
+    check_format(r, data, SCENARIO_FORMAT)
     top = r.obj(data, ROOT, required=("format", "grid", "uavs"), optional=_SCENARIO_KEYS)
     name = r.string(top.get("name", ""), "name")
     grid = _grid(r, top["grid"], max_voxels)
@@ -361,115 +315,3 @@ def _voxel_set_json(region: VoxelSet) -> dict[str, Any]:
 def save_scenario(scenario: Scenario, path: str | os.PathLike[str]) -> None:
     """Write the scenario atomically."""
     write_text_atomic(path, jsontext.dumps(scenario_to_json(scenario)))
-
-
-# ----------------------------------------------------------------------------- solution
-
-
-def load_solution(path: str | os.PathLike[str]) -> Solution:
-    """Read a solution file and check its form (not its plan)."""
-    text = _read_text(path, SolutionError)
-    try:
-        return parse_solution(_loads(text, SolutionError))
-    except SolutionError as err:
-        raise SolutionError(f"{os.fspath(path)}: {err}") from None
-
-
-def parse_solution(data: Any) -> Solution:
-    """Check parsed JSON against the form of ``dtapp-solution/1`` and build the Solution.
-
-    Rows must be ``[x, y, z, t]`` with integer voxel indices and a finite time; what the rows
-    mean (adjacency, durations, grid bounds, ids) is left to the validator.
-    """
-    r = Reader(SolutionError)
-    _check_format(r, data, SOLUTION_FORMAT)
-    top = r.obj(data, ROOT, required=("format", "status", "paths"), optional=_SOLUTION_KEYS)
-    status = top["status"]
-    if status not in STATUSES:
-        raise r.fail("status", f"must be one of {list(STATUSES)}, got {describe(status)}")
-    scenario = r.string(top.get("scenario", ""), "scenario")
-    paths = tuple(
-        _path(r, item, join("paths", k)) for k, item in enumerate(r.lst(top["paths"], "paths"))
-    )
-    rejected = tuple(
-        r.string(v, join("rejected", k))
-        for k, v in enumerate(r.lst(top.get("rejected", []), "rejected"))
-    )
-    reasons_obj = r.mapping(top.get("reasons", {}), "reasons")
-    reasons = {k: r.string(v, join("reasons", k)) for k, v in reasons_obj.items()}
-    stats = r.mapping(top.get("stats", {}), "stats")
-    if "conflicts" in stats:
-        r.integer(stats["conflicts"], "stats.conflicts", ge=0)
-    if "flowtime" in stats:
-        r.number(stats["flowtime"], "stats.flowtime")
-    return Solution(
-        scenario=scenario,
-        status=status,
-        paths=paths,
-        rejected=rejected,
-        reasons=reasons,
-        stats=dict(stats),
-        extensions=r.extensions(top),
-    )
-
-
-def _path(r: Reader, value: Any, path: str) -> UavPath:
-    o = r.obj(value, path, required=("uav", "waypoints"))
-    uav = r.string(o["uav"], join(path, "uav"))
-    rows = r.lst(o["waypoints"], join(path, "waypoints"))
-    cells = np.zeros((len(rows), 3), np.int64)
-    times = np.zeros(len(rows), np.float64)
-    for k, row in enumerate(rows):
-        here = join(join(path, "waypoints"), k)
-        if not (isinstance(row, list) and len(row) == 4):
-            r.lst(row, here, 4)
-        x, y, z, t = row
-        for axis, v in enumerate((x, y, z)):
-            if isinstance(v, bool) or not isinstance(v, int) or abs(v) >= INT_LIMIT:
-                r.integer(v, join(here, axis))
-            cells[k, axis] = v
-        times[k] = r.number(t, join(here, 3))
-    return UavPath(uav=uav, cells=cells, times=times, extensions=r.extensions(o))
-
-
-def solution_to_json(solution: Solution) -> dict[str, Any]:
-    """The solution as ``dtapp-solution/1`` JSON data."""
-    out: dict[str, Any] = {
-        "format": SOLUTION_FORMAT,
-        "scenario": solution.scenario,
-        "status": solution.status,
-        "paths": [
-            {
-                "uav": p.uav,
-                "waypoints": [
-                    [*cell, t] for cell, t in zip(p.cells.tolist(), p.times.tolist(), strict=True)
-                ],
-                **p.extensions,
-            }
-            for p in solution.paths
-        ],
-    }
-    if solution.rejected or solution.status == "partial":
-        out["rejected"] = list(solution.rejected)
-        out["reasons"] = dict(solution.reasons)
-    if solution.stats:
-        out["stats"] = _plain(solution.stats)
-    out.update(solution.extensions)
-    return out
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return value
-
-
-def save_solution(solution: Solution, path: str | os.PathLike[str]) -> None:
-    """Write the solution atomically."""
-    write_text_atomic(path, jsontext.dumps(solution_to_json(solution)))

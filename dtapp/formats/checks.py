@@ -12,7 +12,7 @@ import re
 from collections.abc import Iterable
 from typing import Any
 
-from dtapp.jsontext import JsonObject, NonFinite
+from dtapp.formats.jsontext import JsonObject, NonFinite
 
 ROOT = "$"
 

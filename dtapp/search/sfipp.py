@@ -1,11 +1,11 @@
 """The compiled SFIPP-ST leg search (the paper's Algorithm 1) behind dtapp's leg types.
 
 :func:`plan_leg_kernel` has the signature and the results of
-:func:`dtapp.sfipp_reference.plan_leg_reference`, the specification: same path, same times
+:func:`dtapp.search.sfipp_reference.plan_leg_reference`, the specification: same path, same times
 bit for bit, same conflict count and counters, with or without soft obstacles. The search
 itself is one Taichi kernel call per leg (:mod:`dtapp.kernels.sfipp`); this adapter keeps one
 :class:`~dtapp.kernels.sfipp.CompiledSearch` (static arrays and per-search scratch) per
-:class:`~dtapp.legs.SearchSpace` object, for as long as that object lives.
+:class:`~dtapp.search.legs.SearchSpace` object, for as long as that object lives.
 
 Soft obstacles (the other UAVs' paths) come as either store:
 
@@ -28,13 +28,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp.goal_windows import goal_blocks
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import SoftObstacles
 from dtapp.kernels.sfipp import CompiledSearch
 from dtapp.kernels.traffic import TrafficIndex, late_entry_reach
-from dtapp.legs import LegRequest, LegResult, SearchOptions, SearchSpace, move_duration
-from dtapp.pruning import OFFSETS
+from dtapp.search.goal_windows import goal_blocks
+from dtapp.search.legs import LegRequest, LegResult, SearchOptions, SearchSpace, move_duration
+from dtapp.search.pruning import OFFSETS
 
 _cache: weakref.WeakKeyDictionary[SearchSpace, CompiledSearch] = weakref.WeakKeyDictionary()
 _lock = threading.Lock()
@@ -168,7 +168,7 @@ def plan_leg_kernel(
     soft: SoftObstacles | TrafficIndex | None = None,
     self_row: int = -1,
 ) -> LegResult:
-    """Plan one leg with the compiled search; semantics of :mod:`dtapp.sfipp_reference`.
+    """Plan one leg with the compiled search; semantics of :mod:`dtapp.search.sfipp_reference`.
 
     :param soft: the other UAVs' paths, as a :class:`TrafficIndex` (fast path) or as the
         reference's :class:`SoftObstacles` (mirrored, see :func:`traffic_index`); segments of

@@ -1,7 +1,7 @@
 """One leg of a roundtrip as a search problem, and its answer (the paper's Algorithm 1 I/O).
 
 A leg starts at ``start`` at time ``depart`` with the UAV airborne there (the take-off time
-of an outbound leg is chosen outside the search, see :mod:`dtapp.roundtrip`), and ends at
+of an outbound leg is chosen outside the search, see :mod:`dtapp.solve.roundtrip`), and ends at
 the first arrival at ``goal``. Both ends are the UAV's own hub or delivery, which are exempt
 from NFZs. Times are those of the UAV's centre at voxel centres (solution rows).
 """
@@ -16,10 +16,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dtapp.kernels.sfi import SafeIntervals
-from dtapp.pruning import PruningTable
+from dtapp.search.pruning import PruningTable
 
 if TYPE_CHECKING:
-    from dtapp.landmarks import LandmarkTable
+    from dtapp.search.landmarks import LandmarkTable
 
 Heuristic = Literal["octile", "euclidean"]
 LegStatus = Literal["found", "unreachable", "deadline", "endurance", "budget"]
@@ -66,7 +66,7 @@ class LegRequest:
     goal_wait: float = 0.0
     """Seconds the UAV must stay at ``goal`` (the handover); conflicts during it count."""
     goal_blocks: NDArray[np.float64] | None = field(default=None, compare=False, repr=False)
-    """:func:`dtapp.goal_windows.goal_blocks` of this request against the soft obstacles it
+    """:func:`dtapp.search.goal_windows.goal_blocks` of this request against the soft obstacles it
     is planned with, when the caller has them already (they do not depend on ``depart``);
     ``None``: the planner computes them."""
 
@@ -88,15 +88,15 @@ class SearchOptions:
     (admissible) ``g + h`` whatever the weight."""
     window_takeoff: bool = True
     """Outbound legs whose earliest arrival the traffic at the delivery blocks first try a
-    take-off delayed to the delivery's first clear window (:mod:`dtapp.roundtrip`);
+    take-off delayed to the delivery's first clear window (:mod:`dtapp.solve.roundtrip`);
     ``False``: the paper's take-off at ``t_init`` (or an NFZ's closing)."""
     landmarks: LandmarkTable | None = None
     """Distance fields that strengthen the heuristic to ``max(h, landmark bound)``
-    (:mod:`dtapp.landmarks`); ``None``: the plain heuristic (the paper)."""
+    (:mod:`dtapp.search.landmarks`); ``None``: the plain heuristic (the paper)."""
     late_entries: bool = False
     """Also try each conflict-free move into a voxel near the goal at its first free
     departure after the traffic it would next meet has passed (see
-    :mod:`dtapp.sfipp_reference`): the hover that waits out a neighbour's handover. Off by
+    :mod:`dtapp.search.sfipp_reference`): the hover that waits out a neighbour's handover. Off by
     default; the solver turns it on for the second of two neighbouring handovers."""
 
 
@@ -110,7 +110,7 @@ class LegResult:
     expanded: int
     generated: int
     conflicts: int = 0
-    """The path's soft conflict count ``c`` (see :mod:`dtapp.sfipp_reference`)."""
+    """The path's soft conflict count ``c`` (see :mod:`dtapp.search.sfipp_reference`)."""
 
     @property
     def found(self) -> bool:
@@ -137,7 +137,8 @@ def heuristic_time(
     landmark: float = 0.0,
 ) -> float:
     """Admissible estimate of the flight time from ``cell`` to ``goal``; ``landmark`` is a
-    lower bound of the distance in voxel edges (:meth:`dtapp.landmarks.LandmarkTable.bound`)."""
+    lower bound of the distance in voxel edges
+    (:meth:`dtapp.search.landmarks.LandmarkTable.bound`)."""
     d = np.sort(np.abs(np.asarray(cell, np.int64) - np.asarray(goal, np.int64)))
     if kind == "octile":
         dist = (math.sqrt(3.0) - math.sqrt(2.0)) * d[0] + (math.sqrt(2.0) - 1.0) * d[1] + d[2]

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.occupancy import PLAN_MARGIN, SoftObstacles
 from dtapp.kernels.traffic import TrafficIndex
-from dtapp.legs import LegRequest
+from dtapp.search.legs import LegRequest
 
 EDGE = 1e-9
 """Seconds taken off each end of a blocked interval."""

@@ -42,10 +42,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from dtapp.formats.tolerances import SEPARATION_TOL
 from dtapp.kernels.distance_field import FieldBuilder
-from dtapp.landmarks import LandmarkTable
 from dtapp.model import Scenario, octile3d
-from dtapp.tolerances import SEPARATION_TOL
+from dtapp.search.landmarks import LandmarkTable
 
 MARGIN = 1e-3
 """Seconds by which an order must miss a deadline before it is ruled out."""

@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 
 from dtapp.kernels.distance_field import MOVE_LENGTHS, UNREACHABLE, FieldBuilder
 from dtapp.kernels.sfipp import MAX_LANDMARKS
-from dtapp.pruning import OFFSETS
+from dtapp.search.pruning import OFFSETS
 
 MARGIN = 2.0**-40
 """Relative safety margin of the bounds (see :attr:`LandmarkTable.margin`)."""

@@ -1,0 +1,253 @@
+"""The ``dtapp`` argument parser: every command's flags, parsed into plain values (the
+commands build :class:`~dtapp.config.PlanConfig` and the rest from them)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import typing
+from typing import Any, NoReturn
+
+from dtapp.cli import argtypes
+from dtapp.cli.examples import EXAMPLES
+from dtapp.cli.exits import EXIT_USAGE
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line: ``dtapp plan: error: ...``."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from dtapp.config import PlanConfig
+    from dtapp.plugin_manager import default_parts
+
+    parts = default_parts()
+    parser = _Parser(
+        prog="dtapp",
+        description="Preflight 4D planning for fleets of delivery UAVs (DTAPP-IICR).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    val = sub.add_parser("validate", help="check a plan against its scenario (FORMATS.md)")
+    val.add_argument(
+        "files",
+        nargs="+",
+        metavar="[SCENARIO] SOLUTION",
+        help="dtapp-scenario/1 and dtapp-solution/1 JSON files (the solution alone with --example)",
+    )
+    val.add_argument(
+        "--example", choices=EXAMPLES, help="check a plan of a built-in example scenario"
+    )
+    val.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
+    val.add_argument(
+        "--checker",
+        default="taichi",
+        choices=parts["conflict-checker"].names(),
+        help="fleet conflict checker (default: taichi)",
+    )
+
+    gen = sub.add_parser("generate", help="write a scenario of the paper's Section 5")
+    gens = gen.add_subparsers(dest="generator", required=True, parser_class=_Parser)
+    for part in parts["generator"]:
+        generator = part.factory()
+        g = gens.add_parser(part.name, help=part.description, description=part.description)
+        _add_config_flags(g, generator.config_type)
+        if hasattr(generator, "generate_on"):
+            g.add_argument(
+                "--map",
+                help="fill this scenario's map (grid, obstacles, no-fly zones) with the fleet",
+            )
+        g.add_argument("-o", "--output", required=True, help="output file ('-' for stdout)")
+
+    plan = sub.add_parser("plan", help="plan every UAV's 4D roundtrip")
+    source = plan.add_mutually_exclusive_group(required=True)
+    source.add_argument("scenario", nargs="?", help="dtapp-scenario/1 JSON file")
+    source.add_argument("--example", choices=EXAMPLES, help="plan a built-in example scenario")
+    plan.add_argument("-o", "--output", required=True, help="solution file to write")
+    plan.add_argument("--solver", default="dtapp-iicr", help="multi-agent solver")
+    plan.add_argument("--planner", default="sfipp-st", help="single-agent planner")
+    plan.add_argument("--pruning", default=PlanConfig.pruning, help="neighbour pruning rule")
+    plan.add_argument(
+        "--neighbourhood", default=PlanConfig.neighbourhood, help="LNS neighbourhood heuristic"
+    )
+    plan.add_argument("--neighbourhood-size", type=argtypes.positive_int, default=10, help="LNS N")
+    plan.add_argument(
+        "--time-limit", type=argtypes.positive, default=300.0, help="seconds (default 300)"
+    )
+    plan.add_argument(
+        "--improve",
+        type=argtypes.non_negative,
+        default=PlanConfig.improve,
+        help="seconds of flowtime improvement after the first conflict-free plan "
+        "(default 0: stop there, as the paper)",
+    )
+    plan.add_argument("--seed", type=argtypes.non_negative_int, default=0, help="random seed")
+    plan.add_argument(
+        "--max-iterations", type=argtypes.non_negative_int, default=None, help="LNS cap"
+    )
+    plan.add_argument(
+        "--repair-expansions",
+        type=argtypes.non_negative_int,
+        default=PlanConfig.repair_expansions,
+        help="expansions a UAV's search may take in an LNS repair before the UAV keeps its "
+        "old path (0: no cap)",
+    )
+    plan.add_argument(
+        "--heuristic", choices=["octile", "euclidean"], default="octile", help="leg heuristic"
+    )
+    plan.add_argument(
+        "--landmarks",
+        choices=["auto", "off"],
+        default=PlanConfig.landmarks,
+        help="hub distance fields as ALT landmarks: auto (when <= 7 distinct hubs) or off",
+    )
+    plan.add_argument(
+        "--heuristic-weight",
+        type=float,
+        default=PlanConfig.heuristic_weight,
+        help="w >= 1 in the leg search's order (c, g + w h); 1: the paper's order",
+    )
+    plan.add_argument(
+        "--max-traffic-wait",
+        type=float,
+        default=PlanConfig.max_traffic_wait,
+        help="longest wait for traffic before one move, s (0: the paper's waits only)",
+    )
+    plan.add_argument(
+        "--acceptance",
+        choices=["fewer-pairs", "all-planned", "conflict-free"],
+        default="fewer-pairs",
+        help="when an LNS repair is kept (default fewer-pairs)",
+    )
+    plan.add_argument(
+        "--priority",
+        choices=["auto", "deadline", "t-init"],
+        default=PlanConfig.priority,
+        help="planning order: earliest deadline first, by start time (the paper), or auto "
+        "(default: by start time where hubs are shared, else by deadline)",
+    )
+    plan.add_argument(
+        "--window-takeoff",
+        choices=["on", "off"],
+        default="on",
+        help="delay a take-off to the delivery's first clear window when traffic there "
+        "blocks the earliest arrival, or to the hub's next clear window when it would take "
+        "off into traffic (default on; off: the paper)",
+    )
+    plan.add_argument(
+        "--interleave-handovers",
+        choices=["on", "off"],
+        default="on",
+        help="in a repair led by two neighbouring handovers (--neighbourhood handovers), "
+        "plan the second between the first's handover and its return (default on; off: "
+        "each roundtrip whole)",
+    )
+    plan.add_argument(
+        "--handover-clashes",
+        choices=["reject", "plan"],
+        default=PlanConfig.handover_clashes,
+        help="pairs of UAVs whose handovers provably cannot both be served: reject the later "
+        "one (default) or plan both anyway (the paper)",
+    )
+    plan.add_argument(
+        "--check",
+        action="store_true",
+        help="validate the written plan against its scenario and print the report "
+        "(exit 1 when invalid)",
+    )
+    plan.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+    bench = sub.add_parser(
+        "bench",
+        help="run a benchmark experiment or ablation (the paper's Sec. 5) into a folder",
+        description="Run every (variant, size, NFZ count, density, seed) of an experiment, each "
+        "in its own process; resumable (rows already in OUT/results.csv are skipped). Writes "
+        "OUT/results.csv, OUT/summary.md and OUT/*.png.",
+    )
+    bench.add_argument("experiment", help="exp1..exp4, an ablation name, or a TOML file")
+    bench.add_argument("--agents", type=_int_list, help="fleet sizes, e.g. 10,50")
+    bench.add_argument(
+        "--seeds", type=argtypes.positive_int, help="instances per cell (seeds 1..N)"
+    )
+    bench.add_argument("--nfz", type=_int_list, help="NFZ counts, e.g. 0,2,4")
+    bench.add_argument("--variants", type=_name_list, help="variants to run, e.g. pp,dtapp-iicr")
+    bench.add_argument("--time-limit", type=argtypes.positive, help="plan time limit per run (s)")
+    bench.add_argument(
+        "--workers", type=argtypes.positive_int, default=1, help="local runs at once"
+    )
+    bench.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786)")
+    bench.add_argument("--out", required=True, help="output folder")
+    bench.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+    for name, module, text in DELEGATED:
+        command_module(module).configure(sub.add_parser(name, help=text, description=text))
+
+    sub.add_parser("plugins", help="list every registered part by kind")
+    return parser
+
+
+DELEGATED = (
+    ("show", "dtapp.viewer.command", "draw a scenario and its plan: interactive HTML or a PNG"),
+    ("import", "dtapp.imports.command", "turn a real map into a scenario with no UAVs"),
+    ("export", "dtapp.exports.command", "write a plan for UTM services and simulators"),
+)
+
+
+def command_module(name: str) -> Any:
+    """The module behind a delegated command: ``configure(parser)`` and ``run(args) -> int``.
+
+    Each keeps its heavy imports (plotly, pyproj, ...) inside ``run``, so that building the
+    parser stays cheap.
+    """
+    return importlib.import_module(name)
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.replace(" ", "").split(",") if v]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be integers separated by commas, got {text!r}"
+        ) from None
+    if not values:
+        raise argparse.ArgumentTypeError("must name at least one value")
+    return values
+
+
+def _name_list(text: str) -> list[str]:
+    values = [v for v in text.replace(" ", "").split(",") if v]
+    if not values:
+        raise argparse.ArgumentTypeError("must name at least one variant")
+    return values
+
+
+def _add_config_flags(parser: argparse.ArgumentParser, config_type: type[Any]) -> None:
+    hints = typing.get_type_hints(config_type)
+    for f in dataclasses.fields(config_type):
+        flag = "--" + f.name.replace("_", "-")
+        kind = hints[f.name]
+        default = f.default
+        help_text = f.metadata.get("help", "")
+        if typing.get_origin(kind) is typing.Literal:
+            choices = list(typing.get_args(kind))
+            parser.add_argument(flag, dest=f.name, choices=choices, default=default, help=help_text)
+        elif kind is bool:
+            parser.add_argument(
+                flag,
+                dest=f.name,
+                action=argparse.BooleanOptionalAction,
+                default=default,
+                help=help_text,
+            )
+        else:
+            parser.add_argument(
+                flag,
+                dest=f.name,
+                type=kind,
+                default=default,
+                help=f"{help_text} (default {default})",
+            )

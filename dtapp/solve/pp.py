@@ -1,0 +1,42 @@
+"""Prioritised planning, the paper's baseline (Sec. 5): the same order and planner as
+DTAPP-IICR, the other UAVs hard. A UAV whose best path still has a conflict is rejected (the
+search minimises conflicts first, so a conflict-free path is found whenever one exists
+within the limits)."""
+
+from __future__ import annotations
+
+from dtapp.config import PlanConfig
+from dtapp.model import Scenario, Solution
+from dtapp.plugin_manager import Parts, default_parts
+from dtapp.solve.priority import priority_order
+from dtapp.solve.report import build_solution
+from dtapp.solve.run import Progress, Silent, reject_clashes, start_run
+
+
+def solve_pp(
+    scenario: Scenario,
+    config: PlanConfig,
+    parts: Parts | None = None,
+    progress: Progress | None = None,
+) -> Solution:
+    """Prioritised planning with the other UAVs as hard obstacles (the paper's baseline)."""
+    parts = parts or default_parts()
+    progress = progress or Silent()
+    run = start_run(scenario, config, parts)
+    order = priority_order(scenario, config.seed, config.priority)
+    reject_clashes(run, order)
+    interrupted = False
+    try:
+        for k, row in enumerate(order):
+            if row in run.rejected:  # a handover clash, settled before planning
+                pass
+            elif run.elapsed() >= config.time_limit:
+                run.rejected[row] = "not planned within the time limit"
+            elif run.plan_one(row) is not None and run.conflicts[row] > 0:
+                run.soft.remove(row)
+                del run.paths[row]
+                run.rejected[row] = "no conflict-free path meets its deadline and endurance"
+            progress.initial(k + 1, len(order))
+    except KeyboardInterrupt:
+        interrupted = True
+    return build_solution(run, dict(run.paths), 0, [], interrupted)
