@@ -366,3 +366,17 @@ def test_play_rates_bracket_the_plan_length() -> None:
     assert rates == sorted(rates)
     assert rates[0] < 1383.0 / viewer_html.PLAY_SECONDS < rates[-1]
     assert all(math.isfinite(r) and r > 0 for r in rates)
+
+
+def test_show_draws_a_built_in_example_and_its_plan(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan_file, page = tmp_path / "plan.json", tmp_path / "plan.html"
+    assert main(["plan", "--example", "mcs-10", "-o", str(plan_file), "--quiet"]) == 0
+    assert main(["show", "--example", "mcs-10", str(plan_file), "-o", str(page)]) == 0
+    assert f"wrote {page}: 10 paths, 0 conflicts/violations" in capsys.readouterr().err
+    assert page.read_text(encoding="utf-8").startswith("<!DOCTYPE html>")
+    assert (
+        main(["show", "--example", "mcs-10", str(plan_file), str(plan_file), "-o", str(page)]) == 2
+    )
+    assert main(["show", "-o", str(page)]) == 2

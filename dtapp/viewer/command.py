@@ -1,4 +1,5 @@
-"""The ``dtapp show`` command: ``SCENARIO [SOLUTION] -o FILE.html|FILE.png``.
+"""The ``dtapp show`` command: ``SCENARIO [SOLUTION] -o FILE.html|FILE.png``, or
+``--example NAME [SOLUTION]`` for a built-in example scenario.
 
 The output kind follows the file's suffix (``.html`` / ``.htm`` or ``.png``, any case); any
 other suffix is refused before anything is read. ``--max-uavs N`` draws only the first ``N``
@@ -14,6 +15,7 @@ import sys
 from pathlib import Path
 
 from dtapp.cli import argtypes
+from dtapp.cli.examples import EXAMPLES, example_scenario
 from dtapp.errors import DtappError
 
 HTML_SUFFIXES = (".html", ".htm")
@@ -22,8 +24,13 @@ PNG_SUFFIXES = (".png",)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``dtapp show``."""
-    parser.add_argument("scenario", help="dtapp-scenario/1 JSON file")
+    parser.add_argument("scenario", nargs="?", help="dtapp-scenario/1 JSON file")
     parser.add_argument("solution", nargs="?", help="dtapp-solution/1 JSON file (optional)")
+    parser.add_argument(
+        "--example",
+        choices=EXAMPLES,
+        help="draw a built-in example scenario (then the one file given is its solution)",
+    )
     parser.add_argument(
         "-o", "--output", required=True, help="FILE.html (interactive 3D) or FILE.png (report)"
     )
@@ -54,8 +61,15 @@ def run(args: argparse.Namespace) -> int:
     from dtapp.viewer.scene import build_scene
 
     kind = output_kind(args.output)
-    scenario = load_scenario(args.scenario)
-    solution = load_solution(args.solution) if args.solution else None
+    if args.example:
+        if args.solution:
+            raise DtappError("show --example: give the solution file alone")
+        scenario, solution_file = example_scenario(args.example), args.scenario
+    elif args.scenario is None:
+        raise DtappError("show: give a scenario file, or --example NAME")
+    else:
+        scenario, solution_file = load_scenario(args.scenario), args.solution
+    solution = load_solution(solution_file) if solution_file else None
     scene = build_scene(scenario, solution, title=args.title, max_uavs=args.max_uavs)
     try:
         if kind == "html":
