@@ -31,10 +31,9 @@ from dtapp.solve.bookkeeping import all_pairs, collision_graph, conflict_index
 from dtapp.solve.free_flights import FreeFlights
 from dtapp.solve.improve import Improvement
 from dtapp.solve.neighbourhood import RepairState
-from dtapp.solve.priority import priority_order
 from dtapp.solve.repair import repair
 from dtapp.solve.report import build_solution, flowtime
-from dtapp.solve.run import Progress, Silent, reject_clashes, start_run
+from dtapp.solve.run import Progress, Silent, start_run
 
 
 def solve_iicr(
@@ -48,8 +47,7 @@ def solve_iicr(
     progress = progress or Silent()
     run = start_run(scenario, config, parts)
     neighbourhood = parts["neighbourhood"].create(config.neighbourhood)
-    order = priority_order(scenario, config.seed, config.priority)
-    reject_clashes(run, order)
+    order = run.order
     history: list[int] = []
     iterations = 0
     initial = 0

@@ -8,9 +8,8 @@ from __future__ import annotations
 from dtapp.config import PlanConfig
 from dtapp.model import Scenario, Solution
 from dtapp.plugin_manager import Parts, default_parts
-from dtapp.solve.priority import priority_order
 from dtapp.solve.report import build_solution
-from dtapp.solve.run import Progress, Silent, reject_clashes, start_run
+from dtapp.solve.run import Progress, Silent, start_run
 
 
 def solve_pp(
@@ -23,8 +22,7 @@ def solve_pp(
     parts = parts or default_parts()
     progress = progress or Silent()
     run = start_run(scenario, config, parts)
-    order = priority_order(scenario, config.seed, config.priority)
-    reject_clashes(run, order)
+    order = run.order
     interrupted = False
     try:
         for k, row in enumerate(order):

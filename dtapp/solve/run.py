@@ -21,6 +21,7 @@ from dtapp.search.legs import SearchOptions, SearchSpace
 from dtapp.search.planner import LegPlanner, search_space
 from dtapp.segments import path_segments
 from dtapp.solve.handover_clashes import handover_clashes, missing_separation
+from dtapp.solve.priority import priority_order
 from dtapp.solve.roundtrip import (
     RoundtripResult,
     plan_roundtrip,
@@ -66,6 +67,8 @@ class Run:
     started: float
     soft: TrafficIndex
     space: SearchSpace
+    order: list[int]
+    """The planning order (:func:`~dtapp.solve.priority.priority_order`)."""
     paths: dict[int, UavPath] = field(default_factory=dict)
     conflicts: dict[int, int] = field(default_factory=dict)
     return_conflicts: dict[int, int] = field(default_factory=dict)
@@ -149,6 +152,8 @@ class Run:
 
 
 def start_run(scenario: Scenario, config: PlanConfig, parts: Parts) -> Run:
+    """A run's state before anything is planned: the search space and options, the planning
+    order (:attr:`Run.order`), and each UAV of a handover clash already rejected."""
     started = time.perf_counter()
     space = search_space(scenario)
     landmarks = None
@@ -162,7 +167,7 @@ def start_run(scenario: Scenario, config: PlanConfig, parts: Parts) -> Run:
         landmarks=landmarks,
         window_takeoff=config.window_takeoff,
     )
-    return Run(
+    run = Run(
         scenario=scenario,
         config=config,
         leg_planner=parts["planner"].create(config.planner),
@@ -171,16 +176,19 @@ def start_run(scenario: Scenario, config: PlanConfig, parts: Parts) -> Run:
         started=started,
         soft=TrafficIndex(scenario.fleet.radius, scenario.safety_buffer),
         space=space,
+        order=priority_order(scenario, config.seed, config.priority),
     )
+    _reject_clashes(run)
+    return run
 
 
-def reject_clashes(run: Run, order: list[int]) -> None:
+def _reject_clashes(run: Run) -> None:
     """Reject one UAV of each pair that cannot both be served (``config.handover_clashes``)."""
     if run.config.handover_clashes != "reject":
         return
     space = run.space
     scenario = run.scenario
     for clash in handover_clashes(
-        scenario, space.free, space.corner_cutting, order, run.options.landmarks
+        scenario, space.free, space.corner_cutting, run.order, run.options.landmarks
     ):
         run.rejected[clash.rejected] = clash.reason(scenario.fleet.ids)
