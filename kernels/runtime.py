@@ -49,6 +49,8 @@ from typing import Annotated, Any, get_args, get_origin
 
 _lock = threading.Lock()
 _ti: ModuleType | None = None
+_made: list[tuple[str, Any]] = []
+"""Every kernel :func:`compile_kernel` made: its name and Taichi's wrapper."""
 
 
 def _cache_dir() -> Path:
@@ -164,6 +166,7 @@ def _memoised_pos_info(build: Callable[[Any, Any], str]) -> Callable[[Any, Any],
         return text
 
     get_pos_info.memoised = True  # type: ignore[attr-defined]
+    get_pos_info.__wrapped__ = build  # type: ignore[attr-defined]
     return get_pos_info
 
 
@@ -223,4 +226,14 @@ def compile_kernel(fn: Callable[..., Any], kind: str) -> Any:
             # ``-> None`` in the source: an empty tuple of return types to Taichi.
             taichi_annotations[name] = ()
     fn.__annotations__ = taichi_annotations
-    return ti.kernel(fn) if kind == "kernel" else ti.func(fn)
+    if kind == "func":
+        return ti.func(fn)
+    kernel = ti.kernel(fn)
+    _made.append((f"{fn.__module__}.{fn.__name__}", kernel))
+    return kernel
+
+
+def compiled_kernels() -> list[str]:
+    """The kernels (``module.function``) compiled or loaded from the cache in this process so
+    far: Taichi compiles a kernel on its first call, so these are the kernels a run used."""
+    return sorted({name for name, kernel in _made if kernel._primal.compiled_kernels})
