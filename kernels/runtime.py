@@ -26,16 +26,22 @@ by exact, memoised versions when Taichi is first imported (:func:`_patch_taichi`
   leaves them as they are. The text itself is unchanged, so error messages and cache keys
   are too (``tests/test_kernel_runtime.py`` compares it with Taichi's own for every node).
   It cannot be made lazy: Taichi converts it to a C++ string as each expression is built.
-- the source lookup of every ``ti.func`` call (``inspect.getsourcefile`` and
-  ``getsourcelines``, which scan ``sys.modules``), now once per code object;
+- the source text of every ``ti.func`` call (``kernel_impl._get_tree_and_ctx``: looked up
+  through ``inspect``, which scans ``sys.modules``, then each line normalised by ``textwrap``
+  and the whole dedented), now prepared once per code object and only parsed per call;
 - the check whether a kernel or ``ti.func`` is being defined in a class body
   (``kernel_impl._inside_class``, through ``inspect.getframeinfo``, which also scans
   ``sys.modules``): it reads the caller's line from ``linecache``, as ``getframeinfo`` does.
+  Taichi runs it for each of its own ``ti.func`` definitions too, so it is replaced while
+  ``import taichi`` runs, right after ``kernel_impl`` (:class:`_ClassCheckOnImport`).
 """
 
 from __future__ import annotations
 
+import ast
 import contextlib
+import importlib.abc
+import importlib.machinery
 import io
 import linecache
 import os
@@ -71,8 +77,13 @@ def taichi() -> Any:
             os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
             # Imported outside the redirect: Taichi takes a redirected stdout at import time
             # for a graphical shell and logs that it wraps it.
-            import taichi as ti
-
+            finder = _ClassCheckOnImport()
+            sys.meta_path.insert(0, finder)
+            try:
+                import taichi as ti
+            finally:
+                with contextlib.suppress(ValueError):
+                    sys.meta_path.remove(finder)
             _patch_taichi(ti)
             with contextlib.redirect_stdout(io.StringIO()):
                 cache = _cache_dir()
@@ -107,15 +118,43 @@ def _patch_taichi(ti: Any) -> bool:
         return False
     ast_transformer_utils.TextWrapper = _ShortLineWrapper
     context.get_pos_info = _memoised_pos_info(context.get_pos_info)
-    kernel_impl.getsourcefile = _memoised_by_code(kernel_impl.getsourcefile)
-    kernel_impl.getsourcelines = _memoised_by_code(kernel_impl.getsourcelines)
-    kernel_impl._inside_class = _inside_class_of(kernel_impl._KERNEL_CLASS_STACKFRAME_STMT_RES)
+    kernel_impl._get_tree_and_ctx = _tree_and_context_of(kernel_impl, context)
+    if not hasattr(kernel_impl._inside_class, "__wrapped__"):
+        kernel_impl._inside_class = _inside_class_of(kernel_impl)
     return True
 
 
-def _inside_class_of(patterns: list[Any]) -> Callable[[int], bool]:
+class _ClassCheckOnImport(importlib.abc.MetaPathFinder):
+    """Replaces ``kernel_impl._inside_class`` as soon as that module has run, so that the
+    ``ti.func`` definitions of Taichi's own modules, later in ``import taichi``, use it too.
+
+    Finds no module itself: it hands on the path finder's spec of ``kernel_impl`` with the
+    loader's ``exec_module`` wrapped, once, and only on Taichi 1.7."""
+
+    def find_spec(self, fullname: str, path: Any, target: Any = None) -> Any:
+        if fullname != "taichi.lang.kernel_impl":
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.machinery.PathFinder.find_spec(fullname, path)
+        loader = spec.loader if spec is not None else None
+        if loader is None or not hasattr(loader, "exec_module"):
+            return spec
+        run = loader.exec_module
+
+        def exec_module(module: ModuleType) -> None:
+            run(module)
+            core = module._ti_core
+            if (core.get_version_major(), core.get_version_minor()) == PATCHED_TAICHI:
+                module._inside_class = _inside_class_of(module)  # type: ignore[attr-defined]
+
+        loader.exec_module = exec_module  # type: ignore[method-assign]
+        return spec
+
+
+def _inside_class_of(kernel_impl: ModuleType) -> Callable[[int], bool]:
     """Taichi's ``_inside_class(level)``: whether the caller ``level`` frames up is at a line
-    matching one of ``patterns`` (``class ...``, ``@data_oriented``)."""
+    matching one of its patterns (``class ...``, ``@data_oriented``)."""
+    patterns = kernel_impl._KERNEL_CLASS_STACKFRAME_STMT_RES
 
     def _inside_class(level_of_class_stackframe: int) -> bool:
         try:
@@ -125,6 +164,7 @@ def _inside_class_of(patterns: list[Any]) -> Callable[[int], bool]:
             return False
         return any(pattern.match(line) for pattern in patterns)
 
+    _inside_class.__wrapped__ = kernel_impl._inside_class  # type: ignore[attr-defined]
     return _inside_class
 
 
@@ -170,20 +210,48 @@ def _memoised_pos_info(build: Callable[[Any, Any], str]) -> Callable[[Any, Any],
     return get_pos_info
 
 
-def _memoised_by_code(look_up: Callable[[Any], Any]) -> Callable[[Any], Any]:
-    """``look_up(fn)`` (a source lookup) computed once per code object of ``fn``."""
-    found: dict[Any, Any] = {}
+def _tree_and_context_of(kernel_impl: Any, context: type) -> Callable[..., tuple[Any, Any]]:
+    """Taichi's ``_get_tree_and_ctx``, with each function's source prepared once."""
+    sources: dict[Any, tuple[str, list[str], int, str]] = {}
 
-    def memoised(fn: Any) -> Any:
-        code = getattr(fn, "__code__", None)
-        if code is None:
-            return look_up(fn)
-        if code not in found:
-            found[code] = look_up(fn)
-        result = found[code]
-        return (list(result[0]), result[1]) if isinstance(result, tuple) else result
+    def _get_tree_and_ctx(
+        self: Any,
+        excluded_parameters: Any = (),
+        is_kernel: bool = True,
+        arg_features: Any = None,
+        args: Any = None,
+        ast_builder: Any = None,
+        is_real_function: bool = False,
+    ) -> tuple[Any, Any]:
+        code = self.func.__code__
+        if code not in sources:
+            file = kernel_impl.getsourcefile(self.func)
+            raw, start_lineno = kernel_impl.getsourcelines(self.func)
+            src = [textwrap.fill(line, tabsize=4, width=9999) for line in raw]
+            sources[code] = (file, src, start_lineno, textwrap.dedent("\n".join(src)))
+        file, src, start_lineno, text = sources[code]
+        tree = ast.parse(text)
+        tree.body[0].decorator_list = []  # type: ignore[attr-defined]
+        global_vars = kernel_impl._get_global_vars(self.func)
+        if is_kernel or is_real_function:
+            for i in self.template_slot_locations:
+                global_vars[self.arguments[i].name] = args[i]
+        return tree, context(
+            excluded_parameters=excluded_parameters,
+            is_kernel=is_kernel,
+            func=self,
+            arg_features=arg_features,
+            global_vars=global_vars,
+            argument_data=args,
+            src=src,
+            start_lineno=start_lineno,
+            file=file,
+            ast_builder=ast_builder,
+            is_real_function=is_real_function,
+        )
 
-    return memoised
+    _get_tree_and_ctx.__wrapped__ = kernel_impl._get_tree_and_ctx  # type: ignore[attr-defined]
+    return _get_tree_and_ctx
 
 
 def is_initialised() -> bool:

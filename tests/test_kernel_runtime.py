@@ -99,6 +99,54 @@ def test_short_line_wrapper_wraps_as_textwrap(text: str) -> None:
     assert runtime._ShortLineWrapper(width=80).wrap(text) == expected
 
 
+def _patched(module: Any, name: str) -> Any:
+    patched = getattr(module, name)
+    if not hasattr(patched, "__wrapped__"):
+        pytest.skip("Taichi version not patched")
+    return patched
+
+
+def test_class_check_reads_the_same_line(taichi_utils: Any, tmp_path: Path) -> None:
+    from taichi.lang import kernel_impl
+
+    fast = _patched(kernel_impl, "_inside_class")
+    probe = tmp_path / "probe.py"
+    probe.write_text(
+        "class P: pair = (fast(1), slow(1))\n"
+        "def f():\n"
+        "    return (fast(1), slow(1))\n"
+        "plain = f()\n"
+        "@data_oriented\n"
+        "class Q:\n"
+        "    deep = (fast(1), slow(1))\n"
+    )
+    names: dict[str, Any] = {"fast": fast, "slow": fast.__wrapped__, "data_oriented": lambda c: c}
+    exec(compile(probe.read_text(), str(probe), "exec"), names)
+    assert names["P"].pair == (True, True)
+    assert names["plain"] == (False, False)
+    assert names["Q"].deep == (False, False)
+    names = {"fast": fast, "slow": fast.__wrapped__}
+    exec(compile("pair = (fast(1), slow(1))", "<string>", "exec"), names)
+    assert names["pair"] == (False, False)
+
+
+def _inlined(x: float) -> Any:
+    return x + 1.0
+
+
+def test_tree_and_context_are_taichis_own(taichi_utils: Any) -> None:
+    from taichi.lang import kernel_impl
+
+    fast = _patched(kernel_impl, "_get_tree_and_ctx")
+    func = kernel_impl.Func(_inlined, _classfunc=False, _pyfunc=True)
+    for _ in range(2):
+        tree, ctx = fast(func, is_kernel=False)
+        tree0, ctx0 = fast.__wrapped__(func, is_kernel=False)
+        assert ast.dump(tree, include_attributes=True) == ast.dump(tree0, include_attributes=True)
+        for attr in ("file", "src", "lineno_offset", "indent", "global_vars", "is_kernel"):
+            assert getattr(ctx, attr) == getattr(ctx0, attr)
+
+
 def _broken_name(out: F64_1) -> None:
     for i in range(1):
         out[i] = undefined_total + 1.0  # type: ignore[name-defined] # noqa: F821
