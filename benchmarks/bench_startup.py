@@ -50,10 +50,14 @@ class Samples:
     warmup: list[float] = field(default_factory=list)
     """``stats.compile_s`` of the plan cases."""
     rss_mb: list[float] = field(default_factory=list)
+    cpu: list[float] = field(default_factory=list)
+    """User plus system CPU seconds of the process: less sensitive than wall time to other
+    load on the machine (Taichi compiles on several threads, so cold it exceeds the wall)."""
 
 
-def _run(argv: list[str], env: dict[str, str]) -> tuple[float, float, str]:
-    """Run ``argv``; (wall seconds, peak RSS in MB, stdout). Raises on a failed process."""
+def _run(argv: list[str], env: dict[str, str]) -> tuple[float, float, float, str]:
+    """Run ``argv``; (wall seconds, CPU seconds, peak RSS in MB, stdout). Raises on a failed
+    process."""
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         started = time.perf_counter()
         proc = subprocess.Popen(argv, env=env, stdout=out, stderr=err, text=True)
@@ -64,7 +68,7 @@ def _run(argv: list[str], env: dict[str, str]) -> tuple[float, float, str]:
         err.seek(0)
         if proc.returncode:
             raise RuntimeError(f"{' '.join(argv)} exited {proc.returncode}:\n{err.read()[-2000:]}")
-        return wall, usage.ru_maxrss / 1024, out.read()
+        return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024, out.read()
 
 
 def _dtapp(python: str) -> list[str]:
@@ -73,13 +77,13 @@ def _dtapp(python: str) -> list[str]:
     return [str(script)] if script.exists() else [python, "-m", "dtapp.cli"]
 
 
-def _plan(python: str, cache: Path, out: Path) -> tuple[float, float, float, float]:
-    """One ``dtapp plan`` process: (start-up, wall, warm-up, peak RSS MB)."""
+def _plan(python: str, cache: Path, out: Path) -> tuple[float, float, float, float, float]:
+    """One ``dtapp plan`` process: (start-up, wall, CPU, warm-up, peak RSS MB)."""
     env = dict(os.environ, DTAPP_KERNEL_CACHE=str(cache))
     argv = [*_dtapp(python), "plan", "--example", "mcs-100", "-o", str(out), "--quiet"]
-    wall, rss, _ = _run(argv, env)
+    wall, cpu, rss, _ = _run(argv, env)
     stats = json.loads(out.read_text())["stats"]
-    return wall - float(stats["runtime_s"]), wall, float(stats["compile_s"]), rss
+    return wall - float(stats["runtime_s"]), wall, cpu, float(stats["compile_s"]), rss
 
 
 def measure(
@@ -97,16 +101,17 @@ def measure(
                 s = results[case, label]
                 if case in ("warm", "cold"):
                     cache = warm[label] if case == "warm" else scratch / f"cold-{label}-{i}"
-                    startup, wall, warmup, rss = _plan(python, cache, scratch / "plan.json")
+                    startup, wall, cpu, warmup, rss = _plan(python, cache, scratch / "plan.json")
                     s.warmup.append(warmup)
                 elif case == "help":
-                    wall, rss, _ = _run([*_dtapp(python), "--help"], dict(os.environ))
+                    wall, cpu, rss, _ = _run([*_dtapp(python), "--help"], dict(os.environ))
                     startup = wall
                 else:
-                    wall, rss, out = _run([python, "-c", IMPORT_CODE], dict(os.environ))
+                    wall, cpu, rss, out = _run([python, "-c", IMPORT_CODE], dict(os.environ))
                     startup = float(out.split()[-1])
                 s.startup.append(startup)
                 s.wall.append(wall)
+                s.cpu.append(cpu)
                 s.rss_mb.append(rss)
                 print(f"  {case:6s} {label:10s} run {i + 1}: {startup:7.3f} s", file=sys.stderr)
     return results
@@ -129,14 +134,14 @@ TITLES = {
 def table(results: dict[tuple[str, str], Samples]) -> str:
     """The markdown table: median (min-max) seconds of each case and tree."""
     lines = [
-        "| case | tree | median (min-max), s | process wall, s | kernel warm-up (`compile_s`), s"
-        " | peak RSS, MB |",
-        "|---|---|---|---|---|---|",
+        "| case | tree | median (min-max), s | process wall, s | process CPU, s"
+        " | kernel warm-up (`compile_s`), s | peak RSS, MB |",
+        "|---|---|---|---|---|---|---|",
     ]
     for (case, label), s in results.items():
         lines.append(
             f"| {TITLES[case]} | {label} | **{_spread(s.startup)}** | {_spread(s.wall)} | "
-            f"{_spread(s.warmup)} | {statistics.median(s.rss_mb):.0f} |"
+            f"{_spread(s.cpu)} | {_spread(s.warmup)} | {statistics.median(s.rss_mb):.0f} |"
         )
     return "\n".join(lines)
 
