@@ -51,7 +51,7 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
-from typing import Annotated, Any, get_args, get_origin
+from typing import Annotated, Any, ClassVar, get_args, get_origin
 
 _lock = threading.Lock()
 _ti: ModuleType | None = None
@@ -170,13 +170,21 @@ def _inside_class_of(kernel_impl: ModuleType) -> Callable[[int], bool]:
 
 class _ShortLineWrapper(textwrap.TextWrapper):
     """``TextWrapper`` with a shortcut for what fits: a line of printable ASCII and spaces no
-    wider than ``width`` wraps to itself less trailing spaces (or to nothing when blank)."""
+    wider than ``width`` wraps to itself less trailing spaces (or to nothing when blank).
+    Longer lines are wrapped once per text and options (Taichi wraps each source line again
+    for every node on it)."""
+
+    wrapped: ClassVar[dict[tuple[Any, str], list[str]]] = {}
 
     def wrap(self, text: str) -> list[str]:
         if len(text) <= self.width and text.isascii() and text.isprintable():
             kept = text.rstrip(" ")
             return [kept] if kept else []
-        return super().wrap(text)
+        key = (tuple(vars(self).items()), text)
+        lines = self.wrapped.get(key)
+        if lines is None:
+            lines = self.wrapped[key] = super().wrap(text)
+        return list(lines)
 
 
 def _memoised_pos_info(build: Callable[[Any, Any], str]) -> Callable[[Any, Any], str]:

@@ -93,10 +93,11 @@ def test_position_text_is_taichis_own_for_every_kernel_node(
     assert again == slow
 
 
-@given(st.text(st.sampled_from(" \t\u00a0\u3000x^(),.-a:"), max_size=90))
-def test_short_line_wrapper_wraps_as_textwrap(text: str) -> None:
-    expected = textwrap.TextWrapper(width=80).wrap(text)
-    assert runtime._ShortLineWrapper(width=80).wrap(text) == expected
+@given(st.text(st.sampled_from(" \t\u00a0\u3000x^(),.-a:"), max_size=90), st.sampled_from([8, 80]))
+def test_short_line_wrapper_wraps_as_textwrap(text: str, width: int) -> None:
+    expected = textwrap.TextWrapper(width=width).wrap(text)
+    assert runtime._ShortLineWrapper(width=width).wrap(text) == expected
+    assert runtime._ShortLineWrapper(width=width).wrap(text) == expected
 
 
 def _patched(module: Any, name: str) -> Any:
