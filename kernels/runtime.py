@@ -10,30 +10,36 @@ Side effect worth knowing: ``ti.init`` switches the calling thread's CPU to flus
 floats to zero, so afterwards even Python's own ``float("5e-324")`` gives ``0.0``. Nothing in
 dtapp depends on numbers below 2.2e-308, and tests must not generate them.
 
-Start-up patches (Taichi 1.7 only; any other version runs unpatched). Taichi turns every
-kernel's Python source into its IR again in every process, even when the offline cache holds
-the compiled code: the cache key is a hash of that IR, so the transform cannot be skipped,
-and the cached LLVM IR is still optimised and JIT-compiled on each first launch. Two parts
-of the transform redo work whose result never changes within a process; both are replaced
-by exact, memoised versions when Taichi is first imported (:func:`_patch_taichi`):
+Start-up patches (Taichi 1.7, written against 1.7.4; any other version runs unpatched).
+Taichi turns every kernel's Python source into its IR again in every process, even when the
+offline cache holds the compiled code: the cache key is a hash of that IR, so the transform
+cannot be skipped, and the cached LLVM IR is optimised and JIT-compiled again on each first
+launch (neither can be changed from Python). Three parts of the transform redo work whose
+result never changes within a process; :func:`_patch_taichi` replaces them with exact,
+memoised versions when Taichi is first imported:
 
 - the source-position text of every AST node (``ASTTransformerContext.get_pos_info``: file,
   line, the source lines with a caret line under the node, each wrapped to 80 columns by
   ``textwrap``). It is built for every node, about 30,000 per MCS run, handed to the C++ IR
   as debug info and shown only in compile error messages; building it took half of the
   transform. It is now built once per distinct node position (a ``ti.func`` is transformed
-  again at every call site) and lines of at most 80 ASCII columns skip ``textwrap``, which
-  leaves them as they are. The text itself is unchanged, so error messages and cache keys
-  are too (``tests/test_kernel_runtime.py`` compares it with Taichi's own for every node).
-  It cannot be made lazy: Taichi converts it to a C++ string as each expression is built.
-- the source text of every ``ti.func`` call (``kernel_impl._get_tree_and_ctx``: looked up
-  through ``inspect``, which scans ``sys.modules``, then each line normalised by ``textwrap``
-  and the whole dedented), now prepared once per code object and only parsed per call;
+  again at every call site); lines of at most 80 ASCII columns skip ``textwrap``, which
+  leaves them as they are, and longer ones are wrapped once. The text itself is unchanged,
+  so error messages and cache keys are too (``tests/test_kernel_runtime.py`` compares it
+  with Taichi's own for every node of the kernels). It cannot be made lazy: Taichi converts
+  it to a C++ string as each expression is built.
+- the source text of every kernel and ``ti.func`` call (``kernel_impl._get_tree_and_ctx``:
+  looked up through ``inspect``, which scans ``sys.modules``, then each line normalised by
+  ``textwrap`` and the whole dedented), now prepared once per code object and only parsed
+  per call;
 - the check whether a kernel or ``ti.func`` is being defined in a class body
   (``kernel_impl._inside_class``, through ``inspect.getframeinfo``, which also scans
   ``sys.modules``): it reads the caller's line from ``linecache``, as ``getframeinfo`` does.
   Taichi runs it for each of its own ``ti.func`` definitions too, so it is replaced while
   ``import taichi`` runs, right after ``kernel_impl`` (:class:`_ClassCheckOnImport`).
+
+Together they take a warm MCS-100 start from about 2.2 s to 1.0-1.4 s of transform and
+``import taichi`` from about 0.35 s to 0.1 s (``benchmarks/results/startup.md``).
 """
 
 from __future__ import annotations
@@ -75,11 +81,11 @@ def taichi() -> Any:
     with _lock:
         if _ti is None:
             os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
-            # Imported outside the redirect: Taichi takes a redirected stdout at import time
-            # for a graphical shell and logs that it wraps it.
             finder = _ClassCheckOnImport()
             sys.meta_path.insert(0, finder)
             try:
+                # Imported outside the redirect: Taichi takes a redirected stdout at import
+                # time for a graphical shell and logs that it wraps it.
                 import taichi as ti
             finally:
                 with contextlib.suppress(ValueError):
