@@ -2,8 +2,8 @@
 
 ``sfipp-st`` is the compiled search (one Taichi kernel call per leg); ``sfipp-st-reference``
 the pure-Python reference that specifies it, for tests and reading. Both are leg planners
-(:data:`dtapp.search.planner.LegPlanner`); :func:`dtapp.solve.roundtrip.plan_roundtrip` composes them
-into a UAV's mission.
+(:data:`dtapp.search.planner.LegPlanner`); :func:`dtapp.solve.roundtrip.plan_roundtrip`
+composes them into a UAV's mission.
 """
 
 from __future__ import annotations
