@@ -4,10 +4,23 @@ The search expands the 26 neighbour offsets of :data:`OFFSETS` in that fixed ord
 is a ``27 x 26`` boolean table: row = the goal's direction sector ``sign(goal - here)``
 (index :func:`sector_index`), column = a neighbour offset, ``True`` = the neighbour is
 "promising" and expanded at once. The search itself applies the state-dependent parts of
-Algorithm 2 — the goal is always kept, waiting is always kept — and one of two policies for
-the rest: ``"fallback"`` (Algorithm 2 exactly: only if no free neighbour is promising are all
-26 expanded) or ``"defer"`` (the pruned neighbours are expanded later, only when nothing
-better is left in OPEN, which keeps the search complete behind U-shaped walls).
+Algorithm 2 — the goal is always kept, waiting is always kept — and one of three policies
+for the rest:
+
+- ``"fallback"`` (Algorithm 2 exactly): only if no free neighbour is promising are all 26
+  expanded; the search can fail behind a U-shaped wall although a path exists.
+- ``"defer"``: the pruned neighbours are expanded later, by one deferred entry of the node
+  in OPEN that comes after every other node of as few conflicts. Complete, but not optimal:
+  the first arrival at the goal closes the search, and behind an obstacle that arrival can
+  come over promising moves only, around the long way (up to 2.1 times the optimum on the
+  MovingAI 3D Warframe maps).
+- ``"partial"``: the deferred entry is ordered by the least ``f`` any of the pruned
+  neighbours can get (``g + d + w h``: no node departs before ``g``), after the nodes of
+  equal ``f`` — partial expansion A* (Yoshizumi et al., 2000). OPEN then holds, for every
+  node the full expansion would push, an entry ordered no later, so the first arrival at
+  the goal is as early as without pruning (the earliest, with a consistent heuristic and no
+  traffic), while the pruned neighbours are generated only where the order reaches them:
+  in open air, never.
 """
 
 from __future__ import annotations
@@ -27,7 +40,7 @@ OFFSETS: NDArray[np.int64] = np.array(
 SECTORS: NDArray[np.int64] = np.array(list(itertools.product((-1, 0, 1), repeat=3)), np.int64)
 """The 27 direction sectors ``(sx, sy, sz)``, row ``k`` of a table is sector ``SECTORS[k]``."""
 
-Policy = Literal["fallback", "defer"]
+Policy = Literal["fallback", "defer", "partial"]
 
 
 def sector_index(direction: NDArray[np.int64]) -> NDArray[np.int64]:

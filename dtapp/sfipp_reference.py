@@ -35,17 +35,19 @@ the law where the paper's pseudo-code is loose:
   (exact closest approach, :mod:`dtapp.kernels.occupancy`); reaching the goal of an
   outbound leg adds those met during the handover wait. A hover is never split into
   several transitions, so ``c`` does not depend on how waits are written as rows.
-- **Order**: OPEN pops the lowest ``(c, tier, f, rank, seq)`` — fewest conflicts first, as
-  in the paper, then ``tier``, then ``f = g + w h`` rounded down to a multiple of
+- **Order**: OPEN pops the lowest ``(c, behind, f, at_f, rank, seq)`` (:func:`_entry`) —
+  fewest conflicts first, as in the paper, then ``behind``, then ``f = g + w h`` rounded
+  down to a multiple of
   :data:`ORDER_QUANTUM` seconds, then ``rank = -g`` (deeper nodes on ties), then insertion
   order (deterministic). The rounding makes estimates that differ only by float noise tie,
   so that the deepest of them goes first: with an exact heuristic (a landmark at the goal,
   octile in open air) every voxel of every optimal path has ``f`` within a few ulps of the
   optimum, and an exact comparison would expand them all before the goal. The first arrival
-  found is at most one quantum later than the earliest. ``tier`` is 1 for the deferred
-  expansions of the ``defer`` pruning policy (expanded only when no tier-0 node of as few
-  conflicts is left), 0 otherwise: a pruned neighbour that avoids traffic beats a promising
-  one that meets it.
+  found is at most one quantum later than the earliest. ``behind`` is 1 for the deferred
+  expansions of the ``defer`` pruning policy (expanded only when no other node of as few
+  conflicts is left), ``at_f`` for those of the ``partial`` policy (after the nodes of equal
+  ``f``), both 0 otherwise: a pruned neighbour that avoids traffic beats a promising one that
+  meets it.
 - **Blocked arrivals** (with traffic, :mod:`dtapp.goal_windows`): a state with no conflict
   whose earliest arrival ``g + h`` falls in a time at which no conflict-free arrival is
   possible is *raised*: its ``f`` becomes the first clear instant after it. On equal ``f``
@@ -69,7 +71,13 @@ the law where the paper's pseudo-code is loose:
   tried departing at the first ``EXITS`` (8) instants at which nearby traffic clears the hub.
 - **Pruning** (Algorithm 2) comes as a table (:mod:`dtapp.pruning`); the goal is always kept.
   ``fallback``: if no *free* neighbour is promising, all free neighbours are expanded.
-  ``defer``: the free, non-promising neighbours are expanded by a tier-1 entry.
+  ``defer`` and ``partial``: the free, non-promising neighbours are expanded by a deferred
+  (tier-1) entry of the node; under ``partial`` its ``f`` is the least ``(g + d) + w h`` of
+  those neighbours, without the raise of blocked arrivals, and ``rank = -g``. None of
+  them departs before ``g``, so none of their nodes is ordered before the entry: this is
+  partial expansion A*, and the first arrival at the goal is as early as without pruning
+  (with no traffic: the earliest, within the order's quantum, for the consistent octile,
+  straight-line and landmark heuristics at ``w = 1``).
 - **Limits**: a node whose ``g + h`` exceeds the deadline, or the endurance limit, is
   pruned; FAILURE then names the limit that pruned. With ``on_ground`` the endurance limit
   is the node's own take-off time plus ``airborne_budget``.
@@ -390,7 +398,7 @@ def plan_leg_reference(
                     f, rank = clear, -(RAISED - (hv * RAISED_H + g))
         return order_key(f), rank
 
-    heap = [(0, 0, *key(0, request.depart, h(start_cell), start_cell), seq, 0)]
+    heap = [_entry(0, False, policy, *key(0, request.depart, h(start_cell), start_cell), seq, 0)]
     pruned_deadline = pruned_endurance = False
     expanded = 0
 
@@ -426,7 +434,8 @@ def plan_leg_reference(
         parent.append(n)
         interval_end.append(e)
         seq += 1
-        heapq.heappush(heap, (c_new, 0, *key(c_new, g2, h(nxt), nxt), seq, len(cells) - 1))
+        entry = _entry(c_new, False, policy, *key(c_new, g2, h(nxt), nxt), seq, len(cells) - 1)
+        heapq.heappush(heap, entry)
 
     def needless(n: int, k: int, x: float, d: float, nxt: Cell) -> bool:
         """Whether the try departing at ``x`` can be dropped before counting its conflicts:
@@ -503,8 +512,9 @@ def plan_leg_reference(
                         push(n, k, e, x_free, d, set(), nxt)
 
     while heap:
-        c_n, tier, _, _, _, n = heapq.heappop(heap)
+        c_n, behind, _, at_f, _, _, n = heapq.heappop(heap)
         c = cells[n]
+        tier = behind | at_f
         if tier == 0:
             bucket = min(c_n, BUCKETS - 1)
             if dominated(states[n], bucket, arrival[n], with_open=False):
@@ -530,13 +540,30 @@ def plan_leg_reference(
         if policy == "fallback" and not promising:
             promising = valid
         relax(n, promising)
-        if policy == "defer" and len(promising) < len(valid):
+        if policy != "fallback" and len(promising) < len(valid):
             seq += 1
-            heapq.heappush(heap, (c_n, 1, *key(c_n, arrival[n], h(c), c), seq, n))
+            g = arrival[n]
+            if policy == "partial":  # the least order f any of its nodes can get
+                rest = [j for j in valid if j not in promising]
+                f = min((g + float(durations[j])) + weight * h(_step(c, j)) for j in rest)
+                order = (order_key(f), -g)
+            else:
+                order = key(c_n, g, h(c), c)
+            heapq.heappush(heap, _entry(c_n, True, policy, *order, seq, n))
     status: LegStatus = (
         "deadline" if pruned_deadline else "endurance" if pruned_endurance else "unreachable"
     )
     return LegResult(status, _EMPTY_CELLS, _EMPTY_TIMES, expanded, seq + 1)
+
+
+def _entry(
+    c: int, deferred: bool, policy: str, f: float, rank: float, seq: int, n: int
+) -> tuple[int, int, float, int, float, int, int]:
+    """OPEN's entry for node ``n``, ordered ``(c, behind, f, at_f, rank, seq)``: a deferred
+    expansion (``deferred``) is *behind* every node of as few conflicts under ``defer`` and
+    at its own ``f`` (*at_f*: after the nodes of equal ``f``) under ``partial``."""
+    behind = deferred and policy == "defer"
+    return (c, int(behind), f, int(deferred and not behind), rank, seq, n)
 
 
 def _departure(x: float, d: float, s: float) -> float:
@@ -546,9 +573,13 @@ def _departure(x: float, d: float, s: float) -> float:
     return x
 
 
-def _is(c: Cell, j: int, target: Cell) -> bool:
+def _step(c: Cell, j: int) -> Cell:
     o = OFFSETS[j]
-    return (c[0] + int(o[0]), c[1] + int(o[1]), c[2] + int(o[2])) == target
+    return (c[0] + int(o[0]), c[1] + int(o[1]), c[2] + int(o[2]))
+
+
+def _is(c: Cell, j: int, target: Cell) -> bool:
+    return _step(c, j) == target
 
 
 def _backtrack(

@@ -5,16 +5,17 @@ module is the same search, operation for operation, so that both return the same
 the same times bit for bit, the same conflict count and the same expanded/generated counters
 (the differential tests in ``tests/test_sfipp_kernel.py`` hold it to that), with and without
 soft obstacles. Read the reference's docstring for the semantics: midpoint occupancy, waiting
-by departing later (also to let traffic pass), soft conflicts ``c``, the ``(c, tier, f, -g,
-seq)`` order, dominance with conflict buckets and ``free_until`` windows, ground delays, the
-``fallback``/``defer`` policies of Algorithm 2 (the pruning rule is a 27 x 26 table), the
-deadline/endurance limits and ``on_ground`` take-off.
+by departing later (also to let traffic pass), soft conflicts ``c``, the ``(c, behind, f,
+at_f, -g, seq)`` order, dominance with conflict buckets and ``free_until`` windows, ground
+delays, the ``fallback``/``defer``/``partial`` policies of Algorithm 2 (the pruning rule is a
+27 x 26 table), the deadline/endurance limits and ``on_ground`` take-off.
 
 Two kernels, one launch per leg either way; :meth:`CompiledSearch.plan` picks one per call:
 
 - **No traffic** (no :class:`~dtapp.kernels.traffic.TrafficIndex`, or one without a living
   segment; the reference's ``_Traffic`` is then empty too): every ``c`` is 0, the order is
-  ``(tier, f, -g, seq)``, the buckets collapse to one and every ``free_until`` is ``inf``.
+  ``(behind, f, at_f, -g, seq)``, the buckets collapse to one and every ``free_until`` is
+  ``inf``.
   Dominance is then exactly: a new node of state ``k`` is dropped when a node of ``k`` was
   pushed or expanded no later (``best[k] <= g``), a popped node is skipped when a node of
   ``k`` was expanded no later; the expanded arrivals of a state only decrease, so the last
@@ -42,8 +43,11 @@ Two kernels, one launch per leg either way; :meth:`CompiledSearch.plan` picks on
   the states touched, not the grid. ``free_until`` is computed lazily, when a dominance test
   first needs it (it lies in ``[g, g + max_traffic_wait]``, so most tests are decided by
   ``g`` alone); it is a pure function of the voxel and ``g``, so the result is the
-  reference's, and about half the queries are saved. Heap keys pack ``tier << 30 | c`` into
-  one i32 (``c`` saturates at ``2**30 - 1``).
+  reference's, and about half the queries are saved.
+
+Order. The heap's i32 key packs ``c << 2`` and the two deferral bits ``behind`` (bit 1) and
+``at_f`` (bit 0), which ``less`` compares before and after ``f`` (``entry_key``, ``less``;
+``c`` saturates at ``2**29 - 1``); a deferred entry's ``(f, tie)`` is ``deferred_order``'s.
 
 Layout. A state is a (voxel, safe interval) pair, identified by the *global* interval index
 ``k`` of the :class:`~dtapp.kernels.sfi.SafeIntervals` CSR table (``k`` in
@@ -111,10 +115,11 @@ OFFSETS: NDArray[np.int64] = np.array(
 """The 26 moves in expansion order (equal to ``dtapp.pruning.OFFSETS``; a test checks)."""
 
 SearchStatus = Literal["found", "unreachable", "deadline", "endurance", "budget"]
-Policy = Literal["fallback", "defer"]
+Policy = Literal["fallback", "defer", "partial"]
 HeuristicKind = Literal["octile", "euclidean"]
 
-_POLICY = {"fallback": 0, "defer": 1}
+_POLICY = {"fallback": 0, "defer": 1, "partial": 2}
+_DEFER, _PARTIAL = _POLICY["defer"], _POLICY["partial"]
 _HEURISTIC = {"octile": 0, "euclidean": 1}
 _OCTILE_A = math.sqrt(3.0) - math.sqrt(2.0)
 _OCTILE_B = math.sqrt(2.0) - 1.0
@@ -155,8 +160,8 @@ _F_LEN = _F_LM + MAX_LANDMARKS
 _EXHAUSTED, _FOUND, _FULL_NODES, _FULL_HEAP, _FULL_SLOTS, _BUDGET = 0, 1, 2, 3, 4, 5
 
 _INDEX_LIMIT = (1 << 31) - 1
-_C_SHIFT = 30
-"""Heap keys are ``c << 1 | tier`` (one i32 orders by conflicts, then tier)."""
+_C_SHIFT = 29
+"""Heap keys are ``c << 2 | tier bits`` (one i32; see ``entry_key`` in :func:`_kernels`)."""
 _C_MAX = (1 << _C_SHIFT) - 1
 """Conflict counts saturate here (never reached: it would take a billion meetings)."""
 BUCKETS = 4
@@ -202,15 +207,44 @@ def _kernels() -> _Kernels:
     block_f = free_block_func()
 
     def less(t1: int, f1: float, g1: float, s1: int, t2: int, f2: float, g2: float, s2: int) -> Any:
-        # (t1, f1, -g1, s1) < (t2, f2, -g2, s2), as Python compares tuples.
+        # (t1 >> 1, f1, t1 & 1, -g1, s1) < (t2 >> 1, f2, t2 & 1, -g2, s2), as Python
+        # compares tuples: the reference's (c, behind, f, at_f, rank, seq) with t = entry_key.
         r = 0
-        if t1 < t2 or (
-            t1 == t2 and (f1 < f2 or (f1 == f2 and (g1 > g2 or (g1 == g2 and s1 < s2))))
+        a1 = t1 >> 1
+        a2 = t2 >> 1
+        b1 = t1 & 1
+        b2 = t2 & 1
+        if a1 < a2 or (
+            a1 == a2
+            and (
+                f1 < f2
+                or (f1 == f2 and (b1 < b2 or (b1 == b2 and (g1 > g2 or (g1 == g2 and s1 < s2)))))
+            )
         ):
             r = 1
         return r
 
     less_f = compile_kernel(less, "func")
+
+    def entry_key(c: int, tier: int, policy: int) -> Any:
+        # The heap's i32 key (dtapp.sfipp_reference's _entry): c << 2, and for a deferred
+        # expansion (tier 1) bit 1 under "defer" (behind every node of as few conflicts) or
+        # bit 0 under "partial" (at its own f, behind the nodes of equal f).
+        bits = 0
+        if tier != 0:
+            bits = 1
+            if policy == _DEFER:
+                bits = 2
+        return c * 4 + bits
+
+    def tier_of(key: int) -> Any:
+        r = 0
+        if (key & 3) != 0:
+            r = 1
+        return r
+
+    entry_key_f = compile_kernel(entry_key, "func")
+    tier_f = compile_kernel(tier_of, "func")
 
     def push(
         heap_i: I32_2, heap_f: F64_2, size: int, t: int, f_exact: float, g: float, s: int, nd: int
@@ -323,6 +357,33 @@ def _kernels() -> _Kernels:
     next_up_f = compile_kernel(next_up, "func")
     sign_f = compile_kernel(sign, "func")
 
+    def deferred_order(
+        policy: int, order: Any, mv: Any, g: float, cx: int, cy: int, cz: int, gx: int, gy: int,
+        gz: int, kind: int, ca: float, cb: float, vs: float, speed: float, lm: F64_2,
+        floats: F64_1, n_lm: int, ny: int, nz: int, weight: float,
+    ) -> Any:  # fmt: skip
+        # (f, tie) of a node's deferred expansion: under "defer" the node's own (order);
+        # under "partial" the least (g + d) + w h over its deferred moves, no more than the
+        # order f of any node they push (none departs before g), and tie g.
+        r = order
+        if policy == _PARTIAL:
+            moves = mv[1] & ~mv[2]
+            best = ti.math.inf
+            for j in range(26):
+                if ((moves >> j) & 1) != 0:
+                    q = j
+                    if j >= 13:
+                        q = j + 1
+                    h = heur_f(
+                        cx + q // 9 - 1, cy + (q // 3) % 3 - 1, cz + q % 3 - 1, gx, gy, gz,
+                        kind, ca, cb, vs, speed, lm, floats, n_lm, ny, nz,
+                    )  # fmt: skip
+                    best = ti.min(best, (g + floats[_F_DUR + j]) + weight * h)
+            r = ti.Vector([best, g])
+        return r
+
+    deferred_f = compile_kernel(deferred_order, "func")
+
     def moves_of(
         free: U8_1, ints: I64_1, cf: int, cx: int, cy: int, cz: int, nx: int, ny: int, nz: int,
         gx: int, gy: int, gz: int, goal_f: int, tier: int, policy: int,
@@ -425,7 +486,7 @@ def _kernels() -> _Kernels:
             pruned_endurance = 0
 
             while size > 0 and status == _EXHAUSTED:
-                tier = heap_i[0, 0]
+                tier = tier_f(heap_i[0, 0])
                 n = heap_i[0, 2]
                 size = pop_f(heap_i, heap_f, size)
                 cf = node_i[n, 0]
@@ -531,7 +592,7 @@ def _kernels() -> _Kernels:
                         seq += 1
                         size = push_f(heap_i, heap_f, size, 0, g2 + weight * hn, g2, seq, n_nodes)
                         n_nodes += 1
-                if tier == 0 and policy == 1 and mv[2] != mv[1]:
+                if tier == 0 and policy != 0 and mv[2] != mv[1]:
                     if size >= hcap:
                         status = _FULL_HEAP
                     elif status == _EXHAUSTED:
@@ -540,7 +601,13 @@ def _kernels() -> _Kernels:
                             cx, cy, cz, gx, gy, gz, kind, ca, cb, vs, speed, lm, floats, n_lm, ny,
                             nz,
                         )  # fmt: skip
-                        size = push_f(heap_i, heap_f, size, 1, g + weight * hc, g, seq, n)
+                        f1 = deferred_f(
+                            policy, ti.Vector([g + weight * hc, g]), mv, g, cx, cy, cz, gx, gy,
+                            gz, kind, ca, cb, vs, speed, lm, floats, n_lm, ny, nz, weight,
+                        )  # fmt: skip
+                        size = push_f(
+                            heap_i, heap_f, size, entry_key_f(0, 1, policy), f1[0], f1[1], seq, n
+                        )
 
             length = 0
             if status == _FOUND:
@@ -777,8 +844,8 @@ def _kernels() -> _Kernels:
 
             while size > 0 and status == _EXHAUSTED:
                 key = heap_i[0, 0]
-                tier = key & 1
-                cn = key >> 1
+                tier = tier_f(key)
+                cn = key >> 2
                 n = heap_i[0, 2]
                 size = pop_f(heap_i, heap_f, size)
                 cf = node_i[n, 0]
@@ -1007,10 +1074,11 @@ def _kernels() -> _Kernels:
                                     c_new, g2, hn, weight, blocks, n_blk, ti.cast(is_goal, ti.i32)
                                 )
                                 size = push_f(
-                                    heap_i, heap_f, size, c_new * 2, fo[0], fo[1], seq, n_nodes
-                                )
+                                    heap_i, heap_f, size, entry_key_f(c_new, 0, policy), fo[0],
+                                    fo[1], seq, n_nodes,
+                                )  # fmt: skip
                                 n_nodes += 1
-                if tier == 0 and policy == 1 and mv[2] != mv[1]:
+                if tier == 0 and policy != 0 and mv[2] != mv[1]:
                     if size >= hcap:
                         status = _FULL_HEAP
                     elif status == _EXHAUSTED:
@@ -1019,9 +1087,14 @@ def _kernels() -> _Kernels:
                             cx, cy, cz, gx, gy, gz, kind, ca, cb, vs, speed, lm, floats, n_lm, ny,
                             nz,
                         )  # fmt: skip
-                        tier1 = cn * 2 + 1
                         f1 = key_f(cn, g, hc, weight, blocks, n_blk, ti.cast(cf == goal_f, ti.i32))
-                        size = push_f(heap_i, heap_f, size, tier1, f1[0], f1[1], seq, n)
+                        f1 = deferred_f(
+                            policy, f1, mv, g, cx, cy, cz, gx, gy, gz, kind, ca, cb, vs, speed, lm,
+                            floats, n_lm, ny, nz, weight,
+                        )  # fmt: skip
+                        size = push_f(
+                            heap_i, heap_f, size, entry_key_f(cn, 1, policy), f1[0], f1[1], seq, n
+                        )
 
             length = 0
             if status == _FOUND:

@@ -1,9 +1,13 @@
 """Built-in neighbour pruning rules (the paper's Sec. 4.2, Algorithm 2).
 
-``directional``: the alignment test of Algorithm 2 — a neighbour is promising when its
-direction sector matches the goal's in the XY plane (same quadrant, or the same cardinal
-axis), or when it climbs or descends towards the goal's level — with pruned neighbours
-*deferred* (complete: expanded when nothing better is left). ``directional-paper`` is the
+``directional`` (the default): the alignment test of Algorithm 2 — a neighbour is
+promising when its direction sector matches the goal's in the XY plane (same quadrant, or
+the same cardinal axis), or when it climbs or descends towards the goal's level — with the
+pruned neighbours deferred to the least ``f`` they can reach (policy ``partial``, see
+:mod:`dtapp.pruning`): complete, and its legs are as short as without pruning.
+``directional-defer`` is the same table with the pruned neighbours deferred behind every
+other node of as few conflicts (policy ``defer``; complete, not optimal: legs up to 2.1
+times the optimum on the MovingAI 3D maps); kept for ablations. ``directional-paper`` is the
 same table with Algorithm 2's literal fallback (all 26 neighbours only when no free
 neighbour is aligned), which can fail behind a U-shaped wall although a path exists; kept
 for ablations. ``none`` expands all 26 neighbours.
@@ -33,6 +37,10 @@ def directional_keep() -> NDArray[np.bool_]:
 
 
 def directional() -> PruningTable:
+    return PruningTable(directional_keep(), "partial")
+
+
+def directional_defer() -> PruningTable:
     return PruningTable(directional_keep(), "defer")
 
 
@@ -46,7 +54,16 @@ def no_pruning() -> PruningTable:
 
 @hookimpl
 def dtapp_register_pruning_rules(registry: Registry) -> None:
-    registry.add("directional", directional, "Alg. 2 alignment, pruned neighbours deferred")
+    registry.add(
+        "directional",
+        directional,
+        "Alg. 2 alignment, pruned neighbours deferred to their least f (optimal)",
+    )
+    registry.add(
+        "directional-defer",
+        directional_defer,
+        "Alg. 2 alignment, pruned neighbours deferred behind every other node",
+    )
     registry.add(
         "directional-paper",
         directional_paper,

@@ -1,24 +1,31 @@
 """Optimality on the MovingAI 3D voxel benchmark (Warframe maps, 26-connected, no corner
-cutting): the compiled search matches each query's published optimal cost.
+cutting): the compiled search matches each query's published optimal cost without pruning,
+and stays within 1% of it under the default pruning rule.
 
 Reads ``../shared/data/movingai3d`` when it exists and skips otherwise.
 """
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from dtapp import parse_scenario
-from dtapp.legs import LegRequest, SearchOptions
+from dtapp import PlanConfig, parse_scenario
+from dtapp.legs import LegRequest, SearchOptions, SearchSpace
+from dtapp.plugin_manager import default_parts
 from dtapp.plugins.pruning import no_pruning
 from dtapp.roundtrip import search_space
 from dtapp.sfipp import plan_leg_kernel
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "movingai3d"
 QUERIES = 40
+SAMPLE_STRIDE = 100
+"""The default rule is checked on every 100th query of each scenario file (100 per map)."""
+
+Query = tuple[tuple[int, int, int], tuple[int, int, int], float]
 
 
 def load_map(path: Path) -> tuple[tuple[int, int, int], np.ndarray]:
@@ -30,16 +37,18 @@ def load_map(path: Path) -> tuple[tuple[int, int, int], np.ndarray]:
     return (int(dims[0]), int(dims[1]), int(dims[2])), voxels
 
 
-def load_queries(path: Path, count: int) -> list[tuple[tuple[int, ...], tuple[int, ...], float]]:
+def load_queries(path: Path) -> list[Query]:
     out = []
-    for line in path.read_text().split("\n")[2 : 2 + count]:
+    for line in path.read_text().split("\n")[2:]:
         v = line.split()
-        out.append((tuple(int(x) for x in v[0:3]), tuple(int(x) for x in v[3:6]), float(v[6])))
+        if len(v) >= 7:
+            a, b = (int(x) for x in v[0:3]), (int(x) for x in v[3:6])
+            out.append((tuple(a), tuple(b), float(v[6])))  # type: ignore[arg-type]
     return out
 
 
-@pytest.mark.parametrize("name", ["Simple", "Complex"])
-def test_matches_published_optimal_costs(name: str) -> None:
+@functools.cache
+def space_of(name: str) -> SearchSpace:
     map_path = DATA / f"{name}.3dmap"
     if not map_path.exists():
         pytest.skip(f"{map_path} is not available")
@@ -51,10 +60,32 @@ def test_matches_published_optimal_costs(name: str) -> None:
         "obstacles": {"voxels": voxels.tolist()},
         "uavs": [],
     }
-    space = search_space(parse_scenario(data))
+    return search_space(parse_scenario(data))
+
+
+def plan(space: SearchSpace, query: Query, options: SearchOptions) -> float:
+    """The leg's cost: its flight time at 1 voxel/s from departing at 1 s."""
+    start, goal, _ = query
+    request = LegRequest(start=start, goal=goal, depart=1.0, speed=1.0, exempt=(start, goal))
+    result = plan_leg_kernel(space, request, options)
+    assert result.found, query
+    return result.arrival - 1.0
+
+
+@pytest.mark.parametrize("name", ["Simple", "Complex"])
+def test_matches_published_optimal_costs(name: str) -> None:
+    space = space_of(name)
     options = SearchOptions(no_pruning())
-    for start, goal, cost in load_queries(DATA / f"{name}.3dmap.3dscen", QUERIES):
-        request = LegRequest(start=start, goal=goal, depart=1.0, speed=1.0, exempt=(start, goal))  # type: ignore[arg-type]
-        result = plan_leg_kernel(space, request, options)
-        assert result.found, (name, start, goal)
-        assert result.arrival - 1.0 == pytest.approx(cost, abs=1e-6), (name, start, goal)
+    for query in load_queries(DATA / f"{name}.3dmap.3dscen")[:QUERIES]:
+        assert plan(space, query, options) == pytest.approx(query[2], abs=1e-6), (name, query)
+
+
+@pytest.mark.parametrize("name", ["Simple", "Complex"])
+def test_default_pruning_stays_within_one_percent(name: str) -> None:
+    space = space_of(name)
+    options = SearchOptions(default_parts()["pruning"].create(PlanConfig().pruning))
+    queries = load_queries(DATA / f"{name}.3dmap.3dscen")
+    assert len(queries) == 10_000
+    for query in queries[::SAMPLE_STRIDE]:
+        cost = plan(space, query, options)
+        assert query[2] - 1e-6 <= cost <= 1.01 * query[2], (name, query, cost)

@@ -51,10 +51,11 @@ def test_sector_and_offset_orders() -> None:
 
 def test_registered_rules() -> None:
     parts = collect_parts(get_plugin_manager(autoload=False))["pruning"]
-    assert parts.names() == ["directional", "directional-paper", "none"]
-    d, paper, none = (parts.create(n) for n in parts.names())
-    assert d.policy == "defer" and paper.policy == "fallback"
-    assert np.array_equal(d.keep, paper.keep) and none.keep.all()
+    assert parts.names() == ["directional", "directional-defer", "directional-paper", "none"]
+    d, defer, paper, none = (parts.create(n) for n in parts.names())
+    assert (d.policy, defer.policy, paper.policy) == ("partial", "defer", "fallback")
+    assert np.array_equal(d.keep, paper.keep) and np.array_equal(defer.keep, paper.keep)
+    assert none.keep.all()
     assert 0 < d.keep.sum() < 27 * 26
 
 

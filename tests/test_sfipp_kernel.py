@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 from collections import Counter
@@ -20,18 +21,29 @@ from dtapp.kernels.traffic import TrafficIndex
 from dtapp.landmarks import LandmarkTable, hub_landmarks
 from dtapp.legs import LegRequest, LegResult, SearchOptions, SearchSpace, heuristic_time
 from dtapp.model import Scenario, UavPath
-from dtapp.plugins.pruning import directional, directional_paper, no_pruning
-from dtapp.pruning import OFFSETS
+from dtapp.plugins.pruning import directional, directional_defer, directional_paper, no_pruning
+from dtapp.pruning import OFFSETS, PruningTable
 from dtapp.roundtrip import LegPlanner, plan_roundtrip, search_space
 from dtapp.segments import path_segments
 from dtapp.sfipp import compiled_search, plan_leg_kernel, traffic_index
 from dtapp.sfipp_reference import plan_leg_reference
 from tests import builders as b
 from tests.search_helpers import static_distances, validate_alone
+from tests.test_sfipp_reference import wall_across
 from tests.test_sfipp_traffic import check_all
 
 RULES = (no_pruning, directional, directional_paper)
+"""Drawn by index from three (so that the random instances stay as they were), see
+:func:`drawn_rule`."""
 Cell = tuple[int, int, int]
+
+
+def drawn_rule(index: int, alternate: int) -> PruningTable:
+    """``RULES[index]``, with the directional slot taken by ``directional-defer`` (the
+    deferral behind every other node) for odd ``alternate``: every policy is covered."""
+    if RULES[index] is directional and alternate % 2:
+        return directional_defer()
+    return RULES[index]()
 
 
 def make_scenario(
@@ -95,7 +107,7 @@ def random_instance(seed: int) -> tuple[SearchSpace, list[tuple[LegRequest, Sear
         if on_ground and rng.random() < 0.6:
             budget = h * float(rng.uniform(1.0, 1.8))
         options = SearchOptions(
-            RULES[int(rng.integers(3))](),
+            drawn_rule(int(rng.integers(3)), len(requests)),
             "octile" if rng.random() < 0.5 else "euclidean",
             max_expansions=int(rng.integers(1, 40)) if rng.random() < 0.05 else 50_000_000,
             # every third request orders by g + 1.3 h (no draw: the instances stay as they were)
@@ -144,6 +156,7 @@ def test_offsets_match_the_pruning_tables() -> None:
 
 def test_agrees_with_the_reference_on_random_instances() -> None:
     statuses: Counter[str] = Counter()
+    policies: Counter[str] = Counter()
     bit_identical = 0
     for seed in range(120):
         space, requests = random_instance(seed)
@@ -153,10 +166,12 @@ def test_agrees_with_the_reference_on_random_instances() -> None:
             reference = plan_leg_reference(space, request, options)
             assert_same(kernel, reference, what)
             statuses[kernel.status] += 1
+            policies[options.pruning.policy] += int(kernel.found)
             bit_identical += int(np.array_equal(kernel.times, reference.times))
-    # the instances exercise every outcome, and the times agree bit for bit
-    # (an unreachable goal has its own test: a sealed delivery)
+    # the instances exercise every outcome and pruning policy, and the times agree bit for
+    # bit (an unreachable goal has its own test: a sealed delivery)
     assert {"found", "deadline", "endurance", "budget"} <= set(statuses), statuses
+    assert min(policies[p] for p in ("fallback", "defer", "partial")) >= 40, policies
     assert bit_identical == sum(statuses.values())
 
 
@@ -185,6 +200,9 @@ def test_capacity_growth_and_generation_wrap_give_the_same_result() -> None:
     assert tiny.capacity > 2
 
 
+HEURISTICS = ("octile", "euclidean")
+
+
 @pytest.mark.parametrize("corner_cutting", [True, False])
 def test_optimal_against_dijkstra_on_static_grids(corner_cutting: bool) -> None:
     for seed in range(10):
@@ -194,8 +212,8 @@ def test_optimal_against_dijkstra_on_static_grids(corner_cutting: bool) -> None:
         space = search_space(make_scenario(obstacles, corner_cutting, start, goal))
         dist = static_distances(~obstacles, corner_cutting, start)[goal]
         request = LegRequest(start=start, goal=goal, depart=3.0, speed=2.0, exempt=(start, goal))
-        for heuristic in ("octile", "euclidean"):
-            result = plan_leg_kernel(space, request, SearchOptions(no_pruning(), heuristic))
+        for heuristic, rule in itertools.product(HEURISTICS, (no_pruning, directional)):
+            result = plan_leg_kernel(space, request, SearchOptions(rule(), heuristic))
             if math.isinf(dist):
                 assert result.status == "unreachable", f"seed {seed}"
             else:
@@ -251,6 +269,20 @@ def test_roundtrips_with_the_kernel_pass_the_validator(seed: int) -> None:
             assert report.valid, (seed, row, report.violations)
             planned += 1
     assert planned > 0
+
+
+def test_wall_across_the_straight_line_as_the_reference() -> None:
+    # the deferral behind every other node detours there, the default does not
+    s = wall_across()
+    space = search_space(s)
+    request = LegRequest((1, 2, 0), (7, 2, 0), 0.0, 1.0, ((1, 2, 0), (7, 2, 0)))
+    arrivals = []
+    for rule in (no_pruning, directional, directional_defer, directional_paper):
+        options = SearchOptions(rule())
+        kernel = plan_leg_kernel(space, request, options)
+        assert_same(kernel, plan_leg_reference(space, request, options), rule.__name__)
+        arrivals.append(kernel.arrival if kernel.found else math.inf)
+    assert arrivals[0] == arrivals[1] < arrivals[2] < arrivals[3] == math.inf
 
 
 def test_sealed_goal_is_unreachable_fast() -> None:
@@ -350,7 +382,7 @@ def traffic_scenario(seed: int, most: int = 7) -> tuple[Scenario, SearchOptions]
     if obstacles.any():
         data["obstacles"] = {"voxels": np.argwhere(obstacles).tolist()}
     options = SearchOptions(
-        RULES[int(rng.integers(3))](),
+        drawn_rule(int(rng.integers(3)), seed),
         "octile" if rng.random() < 0.5 else "euclidean",
         max_traffic_wait=float(rng.choice([10.0, 30.0])),
     )
@@ -404,6 +436,7 @@ def test_agrees_with_the_reference_with_traffic() -> None:
             seen["handover"] += int(request.goal_wait > 0)
             seen["airborne"] += int(not request.on_ground)
             seen["late entries"] += int(options.late_entries)
+            seen["none" if options.pruning.keep.all() else options.pruning.policy] += 1
             if reference.found and request.on_ground:
                 seen["ground delay"] += int(reference.times[0] > request.depart)
             return reference
@@ -413,7 +446,7 @@ def test_agrees_with_the_reference_with_traffic() -> None:
             if result.path is not None:
                 soft.insert(row, path_segments(result.path, row, s.grid.voxel_size))
     print(seen)
-    for what in ("conflicts", "handover", "airborne", "ground delay"):
+    for what in ("conflicts", "handover", "airborne", "ground delay", "partial", "defer"):
         assert seen[what] >= 5, seen
     assert seen["conflicts"] < seen["leg"] / 2, seen
 
@@ -459,7 +492,7 @@ def test_random_legs_against_traffic_agree() -> None:
                 goal_wait=float(rng.uniform(0, 5)) if rng.random() < 0.5 else 0.0,
             )
             opts = SearchOptions(
-                RULES[int(rng.integers(3))](),
+                drawn_rule(int(rng.integers(3)), i),
                 "octile" if rng.random() < 0.5 else "euclidean",
                 max_expansions=int(rng.integers(1, 40)) if rng.random() < 0.1 else 50_000_000,
                 max_traffic_wait=float(rng.choice([10.0, 30.0])),

@@ -10,7 +10,7 @@ import pytest
 
 from dtapp import parse_scenario
 from dtapp.legs import LegRequest, SearchOptions
-from dtapp.plugins.pruning import directional, directional_paper, no_pruning
+from dtapp.plugins.pruning import directional, directional_defer, directional_paper, no_pruning
 from dtapp.roundtrip import plan_roundtrip, search_space
 from dtapp.sfipp_reference import plan_leg_reference
 from tests import builders as b
@@ -37,11 +37,12 @@ def scenario_from(
     return parse_scenario(data)
 
 
+@pytest.mark.parametrize("rule", [no_pruning, directional])
 @pytest.mark.parametrize("corner_cutting", [True, False])
 @pytest.mark.parametrize("heuristic", ["octile", "euclidean"])
 @pytest.mark.parametrize("seed", range(6))
 def test_optimal_against_dijkstra_on_static_grids(
-    seed: int, corner_cutting: bool, heuristic: str
+    seed: int, corner_cutting: bool, heuristic: str, rule: Any
 ) -> None:
     obstacles = random_map(seed)
     rng = np.random.default_rng(100 + seed)
@@ -53,7 +54,7 @@ def test_optimal_against_dijkstra_on_static_grids(
     space = search_space(s)
     dist = static_distances(~obstacles, corner_cutting, start)[goal]
     request = LegRequest(start=start, goal=goal, depart=3.0, speed=2.0, exempt=(start, goal))
-    result = plan_leg_reference(space, request, SearchOptions(no_pruning(), heuristic))  # type: ignore[arg-type]
+    result = plan_leg_reference(space, request, SearchOptions(rule(), heuristic))
     if math.isinf(dist):
         assert result.status == "unreachable", f"seed {seed}"
     else:
@@ -190,6 +191,34 @@ def test_literal_algorithm_2_fails_behind_a_u_wall_and_the_default_does_not() ->
     assert literal.path is None
     default = plan_roundtrip(s, space, 0, SearchOptions(directional()), plan_leg_reference)
     assert default.path is not None and validate_alone(s, default.path).valid
+
+
+def wall_across() -> Any:
+    """The goal due east behind a three-voxel wall across the straight line (one level, no
+    corner cutting): every promising move heads east, so the way round is all pruned."""
+    obstacles = np.zeros((10, 6, 1), dtype=bool)
+    obstacles[4, 1:4, 0] = True
+    return scenario_from(
+        obstacles, False, [b.uav(hub=(1, 2, 0), delivery=(7, 2, 0), mission="outbound")]
+    )
+
+
+def test_deferring_behind_every_node_detours_and_the_default_does_not() -> None:
+    s = wall_across()
+    space = search_space(s)
+    start, goal = (1, 2, 0), (7, 2, 0)
+    request = LegRequest(start=start, goal=goal, depart=0.0, speed=1.0, exempt=(start, goal))
+    shortest = static_distances(~s.obstacle_mask, False, start)[goal]
+    assert shortest == pytest.approx(2 + 4 * math.sqrt(2))  # under the wall's end, diagonally
+    # deferred behind every other node, the pruned moves wait until the promising ones have
+    # flown east into the wall; the first arrival then comes round the wall's end the long way
+    defer = plan_leg_reference(space, request, SearchOptions(directional_defer()))
+    assert defer.found and defer.arrival == pytest.approx(6 + 2 * math.sqrt(2))
+    assert [tuple(c) for c in defer.cells[:4]] == [(1, 2, 0), (2, 2, 0), (3, 2, 0), (3, 1, 0)]
+    # deferred to the least f they can reach, the pruned moves come in time: the optimum
+    default = plan_leg_reference(space, request, SearchOptions(directional()))
+    assert default.found and default.arrival == pytest.approx(shortest)
+    assert default.arrival == plan_leg_reference(space, request, NONE).arrival
 
 
 def test_directional_pruning_expands_less_in_open_air() -> None:
