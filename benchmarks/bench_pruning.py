@@ -15,7 +15,7 @@ compare medians); every plan checked by ``dtapp.validate``. Per instance the run
 the median of its repeats (``stats.runtime_s``: kernels compiled before the clock), the
 speed-up of a rule is ``none``'s runtime over its own; flowtime is the validator's.
 
-    python benchmarks/bench_pruning.py [--stride 1] [--agents 50 100] [--seeds 5]
+    python benchmarks/bench_pruning.py [--stride 1] [--agents 50 100] [--seeds 10]
         [--repeat 3] [--rules directional directional-defer directional-paper none]
         [--json PATH] [--no-legs] [--no-mcs]
 """
@@ -75,6 +75,7 @@ def bench_legs(name: str, rules: list[str], stride: int) -> dict[str, Any]:
     cost = {rule: np.full(len(sample), np.inf) for rule in rules}
     seconds = {rule: np.zeros(len(sample)) for rule in rules}
     expanded = {rule: np.zeros(len(sample), np.int64) for rule in rules}
+    generated = {rule: np.zeros(len(sample), np.int64) for rule in rules}
     for i, (start, goal, _) in enumerate(sample):
         request = LegRequest(start=start, goal=goal, depart=0.0, speed=1.0, exempt=(start, goal))
         for rule in rotated(rules, i):
@@ -82,6 +83,7 @@ def bench_legs(name: str, rules: list[str], stride: int) -> dict[str, Any]:
             result = plan_leg_kernel(space, request, options[rule])
             seconds[rule][i] = time.perf_counter() - t
             expanded[rule][i] = result.expanded
+            generated[rule][i] = result.generated
             if result.found:
                 cost[rule][i] = result.arrival
     optimum = np.array([q[2] for q in sample])
@@ -99,6 +101,7 @@ def bench_legs(name: str, rules: list[str], stride: int) -> dict[str, Any]:
             "search_s_total": float(seconds[rule].sum()),
             "search_ms_median": float(np.median(seconds[rule]) * 1e3),
             "expanded_total": int(expanded[rule].sum()),
+            "generated_total": int(generated[rule].sum()),
         }
     return out
 
@@ -114,15 +117,25 @@ def bench_mcs(rules: list[str], agents: list[int], seeds: int, repeat: int) -> d
         for seed in range(1, seeds + 1):
             scenario = generator.generate(generator.config_type(agents=n, seed=seed))
             times: dict[str, list[float]] = {rule: [] for rule in rules}
-            figures: dict[str, set[tuple[str, bool, float]]] = {rule: set() for rule in rules}
+            figures: dict[str, set[tuple[Any, ...]]] = {rule: set() for rule in rules}
             for k in range(repeat):
                 for rule in rotated(rules, seed + k):
                     solution = plan(scenario, PlanConfig(pruning=rule))
                     report = validate(scenario, solution)
                     times[rule].append(float(solution.stats["runtime_s"]))
-                    figures[rule].add((solution.status, report.valid, report.flowtime))
+                    stats = solution.stats
+                    figures[rule].add(
+                        (
+                            solution.status,
+                            report.valid,
+                            report.flowtime,
+                            stats["iterations"],
+                            stats["expansions"],
+                        )
+                    )
             for rule in rules:
-                ((status, valid, flowtime),) = figures[rule]  # the same plan on every repeat
+                # the same plan on every repeat
+                ((status, valid, flowtime, iterations, expansions),) = figures[rule]
                 runs[rule].append(
                     {
                         "seed": seed,
@@ -130,6 +143,8 @@ def bench_mcs(rules: list[str], agents: list[int], seeds: int, repeat: int) -> d
                         "runtime_s": statistics.median(times[rule]),
                         "runtimes_s": times[rule],
                         "flowtime": flowtime,
+                        "iterations": iterations,
+                        "expansions": expansions,
                     }
                 )
             print(
@@ -153,6 +168,8 @@ def summarise_mcs(runs: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
             "runtime_min_s": min(times),
             "runtime_max_s": max(times),
             "flowtime_total": sum(r["flowtime"] for r in rows),
+            "iterations_total": sum(r["iterations"] for r in rows),
+            "expansions_total": sum(r["expansions"] for r in rows),
             "runs": rows,
         }
         if base is not None:
@@ -182,8 +199,8 @@ def markdown(result: dict[str, Any]) -> str:
     if result.get("mcs"):
         lines += [
             "| MCS | rule | solved | runtime median (min-max) s | speed-up vs none, median"
-            " (min-max) | flowtime vs none |",
-            "|---|---|---:|---|---|---:|",
+            " (min-max) | flowtime vs none | LNS iterations | expansions |",
+            "|---|---|---:|---|---|---:|---:|---:|",
         ]
         for n, m in result["mcs"].items():
             for rule, r in m.items():
@@ -197,7 +214,8 @@ def markdown(result: dict[str, Any]) -> str:
                 lines.append(
                     f"| {n} | {rule} | {r['solved']}/{r['instances']} |"
                     f" {r['runtime_median_s']:.3f} ({r['runtime_min_s']:.3f}-"
-                    f"{r['runtime_max_s']:.3f}) | {speed} | {flow} |"
+                    f"{r['runtime_max_s']:.3f}) | {speed} | {flow} | {r['iterations_total']} |"
+                    f" {r['expansions_total']:,} |"
                 )
     return "\n".join(lines)
 
@@ -207,7 +225,7 @@ def main() -> None:
     parser.add_argument("--maps", nargs="+", default=["Simple", "Complex"])
     parser.add_argument("--stride", type=int, default=1, help="every K-th query (1: all)")
     parser.add_argument("--agents", type=int, nargs="+", default=[50, 100])
-    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--rules", nargs="+", default=RULES)
     parser.add_argument("--no-legs", action="store_true")

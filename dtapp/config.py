@@ -22,8 +22,11 @@ class PlanConfig:
     planner: str = "sfipp-st"
     """Single-agent leg planner (``sfipp-st`` compiled, ``sfipp-st-reference`` Python)."""
     pruning: str = "directional"
-    """Neighbour pruning rule of the leg search (``directional``, ``directional-paper``,
-    ``none``)."""
+    """Neighbour pruning rule of the leg search (:mod:`dtapp.plugins.pruning`):
+    ``directional`` (default: Algorithm 2's alignment, the pruned neighbours deferred to the
+    least ``f`` they can reach, so legs are as short as without pruning),
+    ``directional-defer`` (deferred behind every other node: faster on some maps, detours
+    behind walls), ``directional-paper`` (Algorithm 2 literally) or ``none``."""
     heuristic: Literal["octile", "euclidean"] = "octile"
     """Leg search heuristic: octile distance (default) or the paper's straight line."""
     landmarks: Literal["auto", "off"] = "auto"
