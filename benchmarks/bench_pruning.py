@@ -13,7 +13,9 @@ cost (the flight time, i.e. the path length in voxels) is compared with the file
 times per rule, the rules interleaved in a rotating order (the machine may be shared:
 compare medians); every plan checked by ``dtapp.validate``. Per instance the runtime is
 the median of its repeats (``stats.runtime_s``: kernels compiled before the clock), the
-speed-up of a rule is ``none``'s runtime over its own; flowtime is the validator's.
+speed-up of a rule is ``none``'s runtime over its own; the same for the process's CPU time
+in ``dtapp.plan`` (less disturbed by other jobs on a shared machine); flowtime is the
+validator's.
 
     python benchmarks/bench_pruning.py [--stride 1] [--agents 50 100] [--seeds 10]
         [--repeat 3] [--rules directional directional-defer directional-paper none]
@@ -117,10 +119,13 @@ def bench_mcs(rules: list[str], agents: list[int], seeds: int, repeat: int) -> d
         for seed in range(1, seeds + 1):
             scenario = generator.generate(generator.config_type(agents=n, seed=seed))
             times: dict[str, list[float]] = {rule: [] for rule in rules}
+            cpu: dict[str, list[float]] = {rule: [] for rule in rules}
             figures: dict[str, set[tuple[Any, ...]]] = {rule: set() for rule in rules}
             for k in range(repeat):
                 for rule in rotated(rules, seed + k):
+                    t = time.process_time()
                     solution = plan(scenario, PlanConfig(pruning=rule))
+                    cpu[rule].append(time.process_time() - t)
                     report = validate(scenario, solution)
                     times[rule].append(float(solution.stats["runtime_s"]))
                     stats = solution.stats
@@ -142,6 +147,7 @@ def bench_mcs(rules: list[str], agents: list[int], seeds: int, repeat: int) -> d
                         "solved": status == "solved" and valid,
                         "runtime_s": statistics.median(times[rule]),
                         "runtimes_s": times[rule],
+                        "cpu_s": statistics.median(cpu[rule]),
                         "flowtime": flowtime,
                         "iterations": iterations,
                         "expansions": expansions,
@@ -177,6 +183,10 @@ def summarise_mcs(runs: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
             entry["speedup_median"] = statistics.median(speedup)
             entry["speedup_min"] = min(speedup)
             entry["speedup_max"] = max(speedup)
+            cpu = [b["cpu_s"] / r["cpu_s"] for b, r in zip(base, rows, strict=True)]
+            entry["cpu_speedup_median"] = statistics.median(cpu)
+            entry["cpu_speedup_min"] = min(cpu)
+            entry["cpu_speedup_max"] = max(cpu)
             entry["flowtime_vs_none"] = entry["flowtime_total"] / sum(b["flowtime"] for b in base)
         summary[rule] = entry
     return summary
@@ -199,23 +209,28 @@ def markdown(result: dict[str, Any]) -> str:
     if result.get("mcs"):
         lines += [
             "| MCS | rule | solved | runtime median (min-max) s | speed-up vs none, median"
-            " (min-max) | flowtime vs none | LNS iterations | expansions |",
-            "|---|---|---:|---|---|---:|---:|---:|",
+            " (min-max) | CPU-time speed-up, median (min-max) | flowtime vs none |"
+            " LNS iterations | expansions |",
+            "|---|---|---:|---|---|---|---:|---:|---:|",
         ]
         for n, m in result["mcs"].items():
             for rule, r in m.items():
-                speed = flow = "-"
+                speed = cpu = flow = "-"
                 if "speedup_median" in r:
                     speed = (
                         f"{r['speedup_median']:.2f}x"
                         f" ({r['speedup_min']:.2f}-{r['speedup_max']:.2f})"
                     )
+                    cpu = (
+                        f"{r['cpu_speedup_median']:.2f}x"
+                        f" ({r['cpu_speedup_min']:.2f}-{r['cpu_speedup_max']:.2f})"
+                    )
                     flow = f"{100 * (r['flowtime_vs_none'] - 1):+.2f}%"
                 lines.append(
                     f"| {n} | {rule} | {r['solved']}/{r['instances']} |"
                     f" {r['runtime_median_s']:.3f} ({r['runtime_min_s']:.3f}-"
-                    f"{r['runtime_max_s']:.3f}) | {speed} | {flow} | {r['iterations_total']} |"
-                    f" {r['expansions_total']:,} |"
+                    f"{r['runtime_max_s']:.3f}) | {speed} | {cpu} | {flow} |"
+                    f" {r['iterations_total']} | {r['expansions_total']:,} |"
                 )
     return "\n".join(lines)
 
