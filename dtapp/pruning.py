@@ -17,9 +17,9 @@ for the rest:
 - ``"partial"``: the deferred entry is ordered by the least ``f`` any of the pruned
   neighbours can get (``g + d + w h``: no node departs before ``g``), after the nodes of
   equal ``f`` — partial expansion A* (Yoshizumi et al., 2000). OPEN then holds, for every
-  node the full expansion would push, an entry ordered no later, so the first arrival at
-  the goal is as early as without pruning (the earliest, with a consistent heuristic and no
-  traffic), while the pruned neighbours are generated only where the order reaches them:
+  node the full expansion would push, an entry ordered no later, so that without traffic
+  and with a consistent heuristic the first arrival at the goal is the earliest, as without
+  pruning, while the pruned neighbours are generated only where the order reaches them:
   in open air, never.
 """
 

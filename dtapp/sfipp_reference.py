@@ -37,13 +37,13 @@ the law where the paper's pseudo-code is loose:
   several transitions, so ``c`` does not depend on how waits are written as rows.
 - **Order**: OPEN pops the lowest ``(c, behind, f, at_f, rank, seq)`` (:func:`_entry`) —
   fewest conflicts first, as in the paper, then ``behind``, then ``f = g + w h`` rounded
-  down to a multiple of
-  :data:`ORDER_QUANTUM` seconds, then ``rank = -g`` (deeper nodes on ties), then insertion
-  order (deterministic). The rounding makes estimates that differ only by float noise tie,
-  so that the deepest of them goes first: with an exact heuristic (a landmark at the goal,
-  octile in open air) every voxel of every optimal path has ``f`` within a few ulps of the
-  optimum, and an exact comparison would expand them all before the goal. The first arrival
-  found is at most one quantum later than the earliest. ``behind`` is 1 for the deferred
+  down to a multiple of :data:`ORDER_QUANTUM` seconds, then ``at_f``, then ``rank = -g``
+  (deeper nodes on ties), then insertion order (deterministic). The rounding makes
+  estimates that differ only by float noise tie, so that the deepest of them goes first:
+  with an exact heuristic (a landmark at the goal, octile in open air) every voxel of every
+  optimal path has ``f`` within a few ulps of the optimum, and an exact comparison would
+  expand them all before the goal. The first arrival found is at most one quantum later
+  than the earliest. ``behind`` is 1 for the deferred
   expansions of the ``defer`` pruning policy (expanded only when no other node of as few
   conflicts is left), ``at_f`` for those of the ``partial`` policy (after the nodes of equal
   ``f``), both 0 otherwise: a pruned neighbour that avoids traffic beats a promising one that
@@ -75,9 +75,9 @@ the law where the paper's pseudo-code is loose:
   (tier-1) entry of the node; under ``partial`` its ``f`` is the least ``(g + d) + w h`` of
   those neighbours, without the raise of blocked arrivals, and ``rank = -g``. None of
   them departs before ``g``, so none of their nodes is ordered before the entry: this is
-  partial expansion A*, and the first arrival at the goal is as early as without pruning
-  (with no traffic: the earliest, within the order's quantum, for the consistent octile,
-  straight-line and landmark heuristics at ``w = 1``).
+  partial expansion A*. Without traffic its first arrival at the goal is then the earliest
+  (within the order's quantum, for the consistent octile, straight-line and landmark
+  heuristics at ``w = 1``), as without pruning.
 - **Limits**: a node whose ``g + h`` exceeds the deadline, or the endurance limit, is
   pruned; FAILURE then names the limit that pruned. With ``on_ground`` the endurance limit
   is the node's own take-off time plus ``airborne_budget``.
