@@ -8,6 +8,14 @@ speed of 1 voxel/s under every rule, the rules in a rotating order per query, an
 cost (the flight time, i.e. the path length in voxels) is compared with the file's optimum:
 *optimal* within 1e-6 of it, *within 1%*, the worst ratio; and the search's own time.
 
+**City** (``--city``, off by default): the outbound leg of every UAV of ``dtapp generate
+city --agents 200 --nfz 4 --seed 1`` as the roundtrip planner first asks for it (on the
+ground at the hub, deadline and endurance as set; no traffic: ``benchmarks/bench_sfipp.py``'s
+legs, all of them rather than only the street-to-roof ones), under every rule, the best of two
+searches each, with the octile heuristic alone and with the hub landmarks ``dtapp plan`` uses
+on a city (``--landmarks auto``); the cost is compared with ``none``'s (the optimum without
+traffic).
+
 **MCS** (``--agents``, ``--seeds``): ``dtapp generate mcs --agents N --seed S`` planned by
 ``dtapp.plan`` with ``PlanConfig(pruning=rule)`` (the other fields default), ``--repeat``
 times per rule, the rules interleaved in a rotating order (the machine may be shared:
@@ -19,7 +27,7 @@ validator's.
 
     python benchmarks/bench_pruning.py [--stride 1] [--agents 50 100] [--seeds 10]
         [--repeat 3] [--rules directional directional-defer directional-paper none]
-        [--json PATH] [--no-legs] [--no-mcs]
+        [--json PATH] [--no-legs] [--no-mcs] [--city]
 """
 
 from __future__ import annotations
@@ -27,8 +35,10 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import json
+import math
 import statistics
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +47,8 @@ import numpy as np
 from dtapp import PlanConfig, plan, validate
 from dtapp.benchmarks.harness import machine
 from dtapp.imports.movingai3d import import_movingai3d
-from dtapp.legs import LegRequest, SearchOptions
+from dtapp.landmarks import LandmarkTable, hub_landmarks
+from dtapp.legs import LegRequest, SearchOptions, SearchSpace
 from dtapp.plugin_manager import default_parts
 from dtapp.roundtrip import search_space
 from dtapp.sfipp import plan_leg_kernel
@@ -105,6 +116,64 @@ def bench_legs(name: str, rules: list[str], stride: int) -> dict[str, Any]:
             "expanded_total": int(expanded[rule].sum()),
             "generated_total": int(generated[rule].sum()),
         }
+    return out
+
+
+def bench_city(rules: list[str]) -> dict[str, Any]:
+    from dtapp.benchmarks.bench_sfipp import outbound_legs
+
+    generator = default_parts()["generator"].create("city")
+    s = generator.generate(generator.config_type(agents=200, nfz=4, seed=1))
+    space = search_space(s)
+    legs = outbound_legs(s, space, "all")
+    table = hub_landmarks(space.free, s.fleet.hub, space.corner_cutting)
+    return {
+        "octile": city_legs(space, legs, rules, None),
+        "octile + hub landmarks": city_legs(space, legs, rules, table),
+    }
+
+
+def city_legs(
+    space: SearchSpace, legs: list[LegRequest], rules: list[str], table: LandmarkTable | None
+) -> dict[str, Any]:
+    parts = default_parts()["pruning"]
+    plain = {rule: SearchOptions(parts.create(rule)) for rule in rules}
+
+    def options_for(rule: str, request: LegRequest) -> SearchOptions:
+        if table is None:
+            return plain[rule]
+        return replace(plain[rule], landmarks=table.towards(request.goal, request.start))
+
+    for rule in rules:
+        plan_leg_kernel(space, legs[0], options_for(rule, legs[0]))
+    cost = {rule: np.full(len(legs), np.inf) for rule in rules}
+    seconds = {rule: np.zeros(len(legs)) for rule in rules}
+    for i, request in enumerate(legs):
+        for rule in rotated(rules, i):
+            best = math.inf
+            options = options_for(rule, request)
+            for _ in range(2):
+                t = time.perf_counter()
+                result = plan_leg_kernel(space, request, options)
+                best = min(best, time.perf_counter() - t)
+            seconds[rule][i] = best
+            if result.found:
+                cost[rule][i] = result.arrival - request.depart
+    out: dict[str, Any] = {"legs": len(legs), "rules": {}}
+    for rule in rules:
+        entry: dict[str, Any] = {
+            "found": int(np.isfinite(cost[rule]).sum()),
+            "search_s_total": float(seconds[rule].sum()),
+            "search_ms_median": float(np.median(seconds[rule]) * 1e3),
+        }
+        if "none" in rules:
+            base = cost["none"]
+            both = np.isfinite(base) & np.isfinite(cost[rule])
+            entry["longer_than_none"] = int((cost[rule][both] > base[both] + OPTIMAL_ABS).sum())
+            entry["worst_ratio"] = float(np.max(cost[rule][both] / base[both], initial=1.0))
+            entry["speedup_total"] = float(seconds["none"].sum() / seconds[rule].sum())
+            entry["speedup_median"] = float(np.median(seconds["none"] / seconds[rule]))
+        out["rules"][rule] = entry
     return out
 
 
@@ -206,6 +275,22 @@ def markdown(result: dict[str, Any]) -> str:
                     f" {r['within_1pct']} | {r['worst_ratio']:.4f} | {r['search_s_total']:.1f} |"
                 )
         lines.append("")
+    for heuristic, city in result.get("city", {}).items():
+        lines += [
+            f"City-200 outbound legs ({city['legs']}, no traffic), {heuristic}:",
+            "",
+            "| rule | found | longer than none | worst ratio | search s | median ms |"
+            " speed-up vs none, total / median leg |",
+            "|---|---:|---:|---:|---:|---:|---|",
+        ]
+        for rule, r in city["rules"].items():
+            lines.append(
+                f"| {rule} | {r['found']} | {r.get('longer_than_none', '-')} |"
+                f" {r.get('worst_ratio', math.nan):.4f} | {r['search_s_total']:.2f} |"
+                f" {r['search_ms_median']:.2f} | {r.get('speedup_total', math.nan):.2f}x /"
+                f" {r.get('speedup_median', math.nan):.2f}x |"
+            )
+        lines.append("")
     if result.get("mcs"):
         lines += [
             "| MCS | rule | solved | runtime median (min-max) s | speed-up vs none, median"
@@ -245,6 +330,7 @@ def main() -> None:
     parser.add_argument("--rules", nargs="+", default=RULES)
     parser.add_argument("--no-legs", action="store_true")
     parser.add_argument("--no-mcs", action="store_true")
+    parser.add_argument("--city", action="store_true", help="also the city-200 outbound legs")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     result: dict[str, Any] = {
@@ -258,6 +344,8 @@ def main() -> None:
             t = time.perf_counter()
             result["legs"][name] = bench_legs(name, args.rules, args.stride)
             print(f"{name}: {time.perf_counter() - t:.0f} s", flush=True)
+    if args.city:
+        result["city"] = bench_city(args.rules)
     if not args.no_mcs:
         result["mcs"] = bench_mcs(args.rules, args.agents, args.seeds, args.repeat)
     print(markdown(result))
