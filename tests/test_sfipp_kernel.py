@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-import time
 from collections import Counter
 from typing import Any
 
@@ -295,12 +294,10 @@ def test_sealed_goal_is_unreachable_fast() -> None:
     request = LegRequest(start=start, goal=goal, depart=1.0, speed=1.0, exempt=(start, goal))
     for rule in (no_pruning, directional):
         options = SearchOptions(rule())
-        plan_leg_kernel(space, request, options)  # compile / load, allocate
-        t0 = time.perf_counter()
         result = plan_leg_kernel(space, request, options)
-        elapsed = time.perf_counter() - t0
         assert result.status == "unreachable"
-        assert elapsed < 0.25, (rule.__name__, elapsed)
+        # each free voxel (one safe interval each, no traffic) is expanded at most once
+        assert result.expanded <= int(space.free.sum()), (rule.__name__, result.expanded)
     options = SearchOptions(no_pruning())
     reference = plan_leg_reference(space, request, options)
     assert plan_leg_kernel(space, request, options).expanded == reference.expanded
