@@ -22,6 +22,23 @@ from pathlib import Path
 from types import ModuleType
 from typing import Annotated, Any, get_args, get_origin
 
+import numpy as np
+from numpy.typing import NDArray
+
+# The annotations kernel sources use (plain for mypy; compile_kernel turns them into Taichi
+# types): ndarrays of a dtype and ndim, a 64-bit integer scalar, a compile-time argument.
+F64_1 = Annotated[NDArray[np.float64], "f64", 1]
+F64_2 = Annotated[NDArray[np.float64], "f64", 2]
+I32_1 = Annotated[NDArray[np.int32], "i32", 1]
+I32_2 = Annotated[NDArray[np.int32], "i32", 2]
+I64_1 = Annotated[NDArray[np.int64], "i64", 1]
+U8_1 = Annotated[NDArray[np.uint8], "u8", 1]
+I64 = Annotated[int, "i64"]
+Template = Annotated[Any, "template"]
+"""``ti.template()``: resolved when the kernel or function is compiled, and passed by
+reference into a ``ti.func`` (a bundle of arrays, a function to call, a flag that selects a
+``ti.static`` branch, or a variable the function updates for its caller)."""
+
 _lock = threading.Lock()
 _ti: ModuleType | None = None
 
@@ -73,9 +90,10 @@ def compile_kernel(fn: Callable[..., Any], kind: str) -> Any:
 
     The source keeps plain, mypy-checkable annotations: ``Annotated[NDArray, dtype, ndim]``
     becomes an ndarray argument, ``Annotated[int, dtype]`` / ``Annotated[float, dtype]`` a
-    scalar of that Taichi dtype (e.g. ``"i64"``), ``int`` ``i32``, ``float`` ``f64``; anything
-    else (``Any``, used for vectors in ``ti.func``) is dropped, which Taichi reads as a
-    template argument. Call it inside a ``functools.cache`` factory, never at import time.
+    scalar of that Taichi dtype (e.g. ``"i64"``), :data:`Template` ``ti.template()``, ``int``
+    ``i32``, ``float`` ``f64``; anything else (``Any``, used for vectors in ``ti.func``) is
+    dropped, so that Taichi passes the value in by copy. Call it inside a
+    ``functools.cache`` factory, never at import time.
     """
     if kind not in ("kernel", "func"):
         raise ValueError(f"kind must be 'kernel' or 'func', got {kind!r}")
@@ -89,7 +107,9 @@ def compile_kernel(fn: Callable[..., Any], kind: str) -> Any:
             )
         if get_origin(ann) is Annotated:
             args = get_args(ann)
-            if len(args) == 2:
+            if len(args) == 2 and args[1] == "template":
+                taichi_annotations[name] = ti.template()
+            elif len(args) == 2:
                 taichi_annotations[name] = getattr(ti, args[1])
             else:
                 _, dtype, ndim = args
