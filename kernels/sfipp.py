@@ -21,7 +21,7 @@ Two kernels, one launch per leg either way; :meth:`CompiledSearch.plan` picks on
   one stands for the reference's four remembered ones. Per state: ``mark[k] = (pushed,
   expanded)`` generation stamps and ``label[k] = (best pushed arrival, last expanded
   arrival)``.
-- **Traffic**: the queries are :func:`~dtapp.kernels.traffic.traffic_funcs`' (bit-identical
+- **Traffic**: the queries are :func:`~dtapp.kernels.traffic_queries.query_funcs`' (bit-identical
   to the reference's ``_Traffic``), on the index's arrays passed to the kernel. Each try
   of a move (the earliest departure, then the ground take-off candidates from ``exits``)
   counts the UAVs its transition meets with a fresh ``mark`` stamp, and the handover wait at
@@ -94,8 +94,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dtapp.kernels.grid import free_block_func
-from dtapp.kernels.runtime import compile_kernel, taichi
-from dtapp.kernels.traffic import EXITS, WINDOWS, TrafficIndex, traffic_funcs
+from dtapp.kernels.runtime import Template, compile_kernel, taichi
+from dtapp.kernels.traffic import EXITS, WINDOWS, TrafficIndex
+from dtapp.kernels.traffic_queries import Query, query_funcs
 
 # Kernel parameters are annotated with these for mypy; compile_kernel turns them into Taichi types.
 F64_1 = Annotated[NDArray[np.float64], "f64", 1]
@@ -198,7 +199,7 @@ class _Kernels:
 @functools.cache
 def _kernels() -> _Kernels:
     ti = taichi()
-    fn = traffic_funcs()
+    fn = query_funcs()
     block_f = free_block_func()
 
     def less(t1: int, f1: float, g1: float, s1: int, t2: int, f2: float, g2: float, s2: int) -> Any:
@@ -567,8 +568,7 @@ def _kernels() -> _Kernels:
 
     def dominated(
         mark: I32_2, tslot: F64_2, st: int, bucket: int, g: float, gen: int, with_open: int,
-        seg_f: F64_2, seg_i: I32_2, ent: I32_2, head: I32_1, radius: F64_1, pr: Any,
-        me_row: int, me_r: float, p: Any, horizon: float,
+        q: Template, p: Any, horizon: float,
     ) -> Any:  # fmt: skip
         # dtapp.sfipp_reference's dominated(): over buckets 0..bucket of state st (voxel at
         # p), a closed label (g1, until) with g <= until, or (with_open) the best open node's
@@ -607,15 +607,13 @@ def _kernels() -> _Kernels:
                         elif bounded and g <= g1:
                             r = 1
                         elif not bounded:
-                            until = fn.free_until(seg_f, seg_i, ent, head, radius, pr, me_row,
-                                                  me_r, p, g1, g1 + horizon)  # fmt: skip
+                            until = fn.free_until(q, p, g1, g1 + horizon)
                             tslot[row, col] = until
                             tslot[row, col + _S_BOUND] = 0.0
                             if g <= until:
                                 r = 1
                         elif g <= g1 + horizon:
-                            until = fn.free_until(seg_f, seg_i, ent, head, radius, pr, me_row,
-                                                  me_r, p, g1, g)  # fmt: skip
+                            until = fn.free_until(q, p, g1, g)
                             tslot[row, col] = until
                             tslot[row, col + _S_BOUND] = ti.select(until >= g, 1.0, 0.0)
                             if g <= until:
@@ -745,6 +743,9 @@ def _kernels() -> _Kernels:
                 floats[_F_PR], floats[_F_PR + 1], floats[_F_PR + 2], floats[_F_PR + 3],
                 floats[_F_PR + 4],
             ])  # fmt: skip
+            tq = ti.static(
+                Query(seg_f, seg_i, ent, head, radius, tmark, win, exo, pr, me_row, me_r)
+            )
             nyz = ny * nz
             gx = goal_f // nyz
             gy = (goal_f // nz) % ny
@@ -794,8 +795,7 @@ def _kernels() -> _Kernels:
                 if tier == 0:
                     st = node_i[n, 1]
                     bucket = ti.min(cn, BUCKETS - 1)
-                    if dominated_f(mark, tslot, st, bucket, g, gen, 0, seg_f, seg_i, ent, head,
-                                   radius, pr, me_row, me_r, here, horizon) != 0:  # fmt: skip
+                    if dominated_f(mark, tslot, st, bucket, g, gen, 0, tq, here, horizon) != 0:
                         go = 0
                     elif mark[st, 0] != gen and n_slots >= scap:
                         status = _FULL_SLOTS
@@ -844,8 +844,7 @@ def _kernels() -> _Kernels:
                 if takeoff == -ti.math.inf:
                     hover = 0
                     # from the ground, also try taking off as each nearby UAV clears the hub
-                    n_ground = fn.exits(seg_f, seg_i, ent, head, radius, pr, me_row, me_r, here,
-                                        g, g + horizon, exo)  # fmt: skip
+                    n_ground = fn.exits(tq, here, g, g + horizon)
                 for j in range(26):
                     if ((moves >> j) & 1) == 0:
                         continue
@@ -904,7 +903,7 @@ def _kernels() -> _Kernels:
                         for t in range(n_ground + 1):
                             xt = td
                             if t > 0:
-                                xt = exo[t - 1]
+                                xt = tq.exo[t - 1]
                             if t > 0 and not (td < xt and xt <= x_max):
                                 continue
                             # an earliest arrival already dominated at this node's conflicts
@@ -921,8 +920,7 @@ def _kernels() -> _Kernels:
                             skip = 0
                             if not is_goal and in_limits:  # noqa: SIM102
                                 if dominated_f(mark, tslot, state, ti.min(cn, BUCKETS - 1), g_try,
-                                               gen, 1, seg_f, seg_i, ent, head, radius, pr,
-                                               me_row, me_r, there, horizon) != 0:  # fmt: skip
+                                               gen, 1, tq, there, horizon) != 0:  # fmt: skip
                                     skip = 1
                             if skip != 0 and late == 0:
                                 continue
@@ -937,9 +935,8 @@ def _kernels() -> _Kernels:
                                         continue
                                     stamp = stamp_f(tmark, stamp, n_mark)
                                     met = fn.transition_count(
-                                        seg_f, seg_i, ent, head, radius, tmark, pr, me_row, me_r,
-                                        here, there, g, hover, xt, d, stamp,
-                                    )  # fmt: skip
+                                        tq, here, there, g, hover, xt, d, stamp
+                                    )
                                     cnt = met
                                 else:
                                     idle = met == 0  # the wait variant: only after a meeting
@@ -948,10 +945,8 @@ def _kernels() -> _Kernels:
                                     if idle:
                                         continue
                                     xp = fn.free_departure(
-                                        seg_f, seg_i, ent, head, radius, pr, me_row, me_r, here,
-                                        there, g, hover, xt, d, x_max,
-                                        ti.select(is_goal and ph == 1, goal_wait, 0.0), win,
-                                        ph - 1,
+                                        tq, here, there, g, hover, xt, d, x_max,
+                                        ti.select(is_goal and ph == 1, goal_wait, 0.0), ph - 1,
                                     )  # fmt: skip
                                     if not (xp <= x_max and 0.5 * (xp + (xp + d)) <= i_end):
                                         continue
@@ -962,10 +957,7 @@ def _kernels() -> _Kernels:
                                 if t0 == -ti.math.inf:
                                     t0 = xp
                                 if is_goal:  # the handover wait; the union with the move's
-                                    cnt += fn.hover_count(
-                                        seg_f, seg_i, ent, head, radius, tmark, pr, me_row,
-                                        me_r, there, g2, goal_wait, stamp,
-                                    )  # fmt: skip
+                                    cnt += fn.hover_count(tq, there, g2, goal_wait, stamp)
                                 c_new = ti.min(cn + cnt, _C_MAX)
                                 f2 = g2 + hn
                                 if f2 > deadline:
@@ -975,9 +967,8 @@ def _kernels() -> _Kernels:
                                     pruned_endurance = 1
                                     continue
                                 bucket = ti.min(c_new, BUCKETS - 1)
-                                if dominated_f(mark, tslot, state, bucket, g2, gen, 1, seg_f,
-                                               seg_i, ent, head, radius, pr, me_row, me_r,
-                                               there, horizon) != 0:  # fmt: skip
+                                if dominated_f(mark, tslot, state, bucket, g2, gen, 1, tq, there,
+                                               horizon) != 0:  # fmt: skip
                                     continue
                                 if n_nodes >= cap:
                                     status = _FULL_NODES
