@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from dtapp.kernels.grid import free_block_func
 from dtapp.kernels.runtime import compile_kernel, taichi
-from dtapp.kernels.sfipp import OFFSETS, _need_masks
+from dtapp.kernels.sfipp_moves import OFFSETS, need_masks
 
 F64_1 = Annotated[NDArray[np.float64], "f64", 1]
 I32_1 = Annotated[NDArray[np.int32], "i32", 1]
@@ -170,7 +170,7 @@ class FieldBuilder:
         self._free3 = np.asarray(free, np.bool_)
         n = self._free3.size
         self._free = np.ascontiguousarray(free, np.uint8).reshape(-1)
-        self._need = _need_masks(corner_cutting)
+        self._need = need_masks(corner_cutting)
         self._zero = np.zeros(n, np.float64)
         self._dist = np.zeros(n, np.float64)
         self._heap_k = np.zeros(n, np.float64)
