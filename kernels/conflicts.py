@@ -19,26 +19,27 @@ all time-overlapping segment pairs, for tests.
 
 import functools
 import itertools
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp.kernels.runtime import compile_kernel, taichi
-
-# Kernel parameters are annotated with these for mypy; compile_kernel turns them into Taichi types.
-F64_1 = Annotated[NDArray[np.float64], "f64", 1]
-F64_2 = Annotated[NDArray[np.float64], "f64", 2]
-I32_1 = Annotated[NDArray[np.int32], "i32", 1]
-I32_2 = Annotated[NDArray[np.int32], "i32", 2]
-I64_1 = Annotated[NDArray[np.int64], "i64", 1]
+from dtapp.kernels.hashgrid import hash_funcs
+from dtapp.kernels.runtime import (
+    F64_1,
+    F64_2,
+    I32_1,
+    I32_2,
+    I64_1,
+    Template,
+    compile_kernel,
+    taichi,
+)
 
 # Extra inflation of the broad-phase boxes, so rounding in the cell arithmetic cannot drop a
 # pair whose distance is just under the threshold.
 _PAD = 1e-6
-_CELL_LIMIT = float(1 << 30)
 _PAIR_CHUNK = 1 << 18  # candidate segment pairs per numpy batch in the reference
 
 
@@ -272,26 +273,41 @@ class _Kernels:
     cells: Any
     count_slots: Any
     scatter: Any
-    pairs: Any
-    query: Any
+    narrow: Any
+
+
+class _Fleet(NamedTuple):
+    """The indexed segments inside the narrow-phase kernel."""
+
+    entries: Any
+    slots: Any
+    lo: Any
+    uav: Any
+    t0: Any
+    t1: Any
+    p0: Any
+    p1: Any
+    radius: Any
+    active: Any
+    buffer: Any
+    tol: Any
+
+
+class _Found(NamedTuple):
+    """Where the narrow phase appends violating segment pairs (through an atomic counter)."""
+
+    seg: Any
+    t: Any
+    counter: Any
+    cap: Any
 
 
 @functools.cache
 def _kernels() -> _Kernels:
     ti = taichi()
-
-    def slot_of(tb: int, cx: int, cy: int, mask: int) -> Any:
-        h = (
-            (ti.cast(tb, ti.u32) * ti.u32(73856093))
-            ^ (ti.cast(cx, ti.u32) * ti.u32(19349663))
-            ^ (ti.cast(cy, ti.u32) * ti.u32(83492791))
-        )
-        h ^= h >> 13
-        return ti.cast(h & ti.cast(mask, ti.u32), ti.i32)
-
-    def cell_of(x: float, origin: float, scale: float) -> Any:
-        c = ti.floor((x - origin) / scale)
-        return ti.cast(ti.min(ti.max(c, -_CELL_LIMIT), _CELL_LIMIT), ti.i32)
+    hf = hash_funcs()
+    slot_f = hf.slot_of
+    cell_f = hf.cell_of
 
     def cpa(
         t0s: float, t1s: float, p0s: Any, p1s: Any, t0u: float, t1u: float, p0u: Any, p1u: Any,
@@ -327,9 +343,39 @@ def _kernels() -> _Kernels:
                 when = lo + se
         return ti.Vector([hit, when])
 
-    slot_f = compile_kernel(slot_of, "func")
-    cell_f = compile_kernel(cell_of, "func")
     cpa_f = compile_kernel(cpa, "func")
+
+    def candidate(
+        fl: Template, j: int, tb: int, cx: int, cy: int, first: Any, skip_uav: int, me: int,
+        r_me: float, t0s: float, t1s: float, p0s: Any, p1s: Any, out: Template,
+    ) -> None:  # fmt: skip
+        # Entry j of cell (tb, cx, cy) against segment me (lowest cell first, radius r_me):
+        # the same cell (not a hash collision), another active UAV than skip_uav, and the
+        # first cell the two share; then the exact test, a hit appended as (me, segment).
+        u = fl.entries[j, 0]
+        uu = fl.uav[u]
+        if (
+            fl.entries[j, 1] == tb
+            and fl.entries[j, 2] == cx
+            and fl.entries[j, 3] == cy
+            and uu != skip_uav
+            and fl.active[uu] != 0
+            and ti.max(first[0], fl.lo[u, 0]) == tb
+            and ti.max(first[1], fl.lo[u, 1]) == cx
+            and ti.max(first[2], fl.lo[u, 2]) == cy
+        ):
+            rt = r_me + fl.radius[uu] + fl.buffer - fl.tol
+            p0u = ti.Vector([fl.p0[u, 0], fl.p0[u, 1], fl.p0[u, 2]])
+            p1u = ti.Vector([fl.p1[u, 0], fl.p1[u, 1], fl.p1[u, 2]])
+            res = cpa_f(t0s, t1s, p0s, p1s, fl.t0[u], fl.t1[u], p0u, p1u, rt)
+            if res[0] != 0.0:
+                k = ti.atomic_add(out.counter[0], 1)
+                if k < out.cap:
+                    out.seg[k, 0] = me
+                    out.seg[k, 1] = u
+                    out.t[k] = res[1]
+
+    candidate_f = compile_kernel(candidate, "func")
 
     def cells(
         uav: I32_1,
@@ -378,126 +424,52 @@ def _kernels() -> _Kernels:
                         entries[k, 2] = cx
                         entries[k, 3] = cy
 
-    def pairs(
-        entries: I32_2,
-        slots: I32_1,
-        lo: I32_2,
-        uav: I32_1,
-        t0: F64_1,
-        t1: F64_1,
-        p0: F64_2,
-        p1: F64_2,
-        radius: F64_1,
-        active: I32_1,
-        buffer: float,
-        tol: float,
-        mask: int,
-        m: int,
-        out_seg: I32_2,
-        out_t: F64_1,
-        counter: I32_1,
-        cap: int,
-    ) -> None:
-        for i in range(m):
-            s = entries[i, 0]
-            us = uav[s]
-            if active[us] != 0:
-                tb = entries[i, 1]
-                cx = entries[i, 2]
-                cy = entries[i, 3]
-                end = slots[slot_f(tb, cx, cy, mask) + 1]
-                p0s = ti.Vector([p0[s, 0], p0[s, 1], p0[s, 2]])
-                p1s = ti.Vector([p1[s, 0], p1[s, 1], p1[s, 2]])
-                for j in range(i + 1, end):
-                    u = entries[j, 0]
-                    uu = uav[u]
-                    # Same cell (not a hash collision), and the first cell the two share.
-                    if (
-                        entries[j, 1] == tb
-                        and entries[j, 2] == cx
-                        and entries[j, 3] == cy
-                        and uu != us
-                        and active[uu] != 0
-                        and ti.max(lo[s, 0], lo[u, 0]) == tb
-                        and ti.max(lo[s, 1], lo[u, 1]) == cx
-                        and ti.max(lo[s, 2], lo[u, 2]) == cy
-                    ):
-                        rt = radius[us] + radius[uu] + buffer - tol
-                        p0u = ti.Vector([p0[u, 0], p0[u, 1], p0[u, 2]])
-                        p1u = ti.Vector([p1[u, 0], p1[u, 1], p1[u, 2]])
-                        res = cpa_f(t0[s], t1[s], p0s, p1s, t0[u], t1[u], p0u, p1u, rt)
-                        if res[0] != 0.0:
-                            k = ti.atomic_add(counter[0], 1)
-                            if k < cap:
-                                out_seg[k, 0] = s
-                                out_seg[k, 1] = u
-                                out_t[k] = res[1]
-
-    def query(
-        q_lo: I32_2,
-        q_hi: I32_2,
-        q_t0: F64_1,
-        q_t1: F64_1,
-        q_p0: F64_2,
-        q_p1: F64_2,
-        q_radius: float,
-        exclude: int,
-        nq: int,
-        entries: I32_2,
-        slots: I32_1,
-        lo: I32_2,
-        uav: I32_1,
-        t0: F64_1,
-        t1: F64_1,
-        p0: F64_2,
-        p1: F64_2,
-        radius: F64_1,
-        active: I32_1,
-        buffer: float,
-        tol: float,
-        mask: int,
-        out_seg: I32_2,
-        out_t: F64_1,
-        counter: I32_1,
-        cap: int,
-    ) -> None:
-        for q in range(nq):
-            p0q = ti.Vector([q_p0[q, 0], q_p0[q, 1], q_p0[q, 2]])
-            p1q = ti.Vector([q_p1[q, 0], q_p1[q, 1], q_p1[q, 2]])
-            for tb in range(q_lo[q, 0], q_hi[q, 0] + 1):
-                for cx in range(q_lo[q, 1], q_hi[q, 1] + 1):
-                    for cy in range(q_lo[q, 2], q_hi[q, 2] + 1):
-                        h = slot_f(tb, cx, cy, mask)
-                        for j in range(slots[h], slots[h + 1]):
-                            u = entries[j, 0]
-                            uu = uav[u]
-                            if (
-                                entries[j, 1] == tb
-                                and entries[j, 2] == cx
-                                and entries[j, 3] == cy
-                                and uu != exclude
-                                and active[uu] != 0
-                                and ti.max(q_lo[q, 0], lo[u, 0]) == tb
-                                and ti.max(q_lo[q, 1], lo[u, 1]) == cx
-                                and ti.max(q_lo[q, 2], lo[u, 2]) == cy
-                            ):
-                                rt = q_radius + radius[uu] + buffer - tol
-                                p0u = ti.Vector([p0[u, 0], p0[u, 1], p0[u, 2]])
-                                p1u = ti.Vector([p1[u, 0], p1[u, 1], p1[u, 2]])
-                                res = cpa_f(q_t0[q], q_t1[q], p0q, p1q, t0[u], t1[u], p0u, p1u, rt)
-                                if res[0] != 0.0:
-                                    k = ti.atomic_add(counter[0], 1)
-                                    if k < cap:
-                                        out_seg[k, 0] = q
-                                        out_seg[k, 1] = u
-                                        out_t[k] = res[1]
+    def narrow(
+        q_lo: I32_2, q_hi: I32_2, q_t0: F64_1, q_t1: F64_1, q_p0: F64_2, q_p1: F64_2,
+        q_radius: float, exclude: int, n: int, entries: I32_2, slots: I32_1, lo: I32_2,
+        uav: I32_1, t0: F64_1, t1: F64_1, p0: F64_2, p1: F64_2, radius: F64_1, active: I32_1,
+        buffer: float, tol: float, mask: int, out_seg: I32_2, out_t: F64_1, counter: I32_1,
+        cap: int, pairs: Template,
+    ) -> None:  # fmt: skip
+        # pairs: every entry i against the later entries of its slot (each segment pair
+        # once, in the first cell the two share; the q_* arguments are unused). Else the n
+        # query segments q_* (cells q_lo..q_hi, radius q_radius) against the entries of the
+        # cells they cover, skipping UAV exclude.
+        fl = ti.static(_Fleet(entries, slots, lo, uav, t0, t1, p0, p1, radius, active, buffer, tol))
+        out = ti.static(_Found(out_seg, out_t, counter, cap))
+        if ti.static(pairs):
+            for i in range(n):
+                s = entries[i, 0]
+                us = uav[s]
+                if active[us] != 0:
+                    tb = entries[i, 1]
+                    cx = entries[i, 2]
+                    cy = entries[i, 3]
+                    end = slots[slot_f(tb, cx, cy, mask) + 1]
+                    first = ti.Vector([lo[s, 0], lo[s, 1], lo[s, 2]])
+                    p0s = ti.Vector([p0[s, 0], p0[s, 1], p0[s, 2]])
+                    p1s = ti.Vector([p1[s, 0], p1[s, 1], p1[s, 2]])
+                    for j in range(i + 1, end):
+                        candidate_f(fl, j, tb, cx, cy, first, us, s, radius[us], t0[s], t1[s],
+                                    p0s, p1s, out)  # fmt: skip
+        else:
+            for q in range(n):
+                first = ti.Vector([q_lo[q, 0], q_lo[q, 1], q_lo[q, 2]])
+                p0q = ti.Vector([q_p0[q, 0], q_p0[q, 1], q_p0[q, 2]])
+                p1q = ti.Vector([q_p1[q, 0], q_p1[q, 1], q_p1[q, 2]])
+                for tb in range(q_lo[q, 0], q_hi[q, 0] + 1):
+                    for cx in range(q_lo[q, 1], q_hi[q, 1] + 1):
+                        for cy in range(q_lo[q, 2], q_hi[q, 2] + 1):
+                            h = slot_f(tb, cx, cy, mask)
+                            for j in range(slots[h], slots[h + 1]):
+                                candidate_f(fl, j, tb, cx, cy, first, exclude, q, q_radius,
+                                            q_t0[q], q_t1[q], p0q, p1q, out)  # fmt: skip
 
     return _Kernels(
         cells=compile_kernel(cells, "kernel"),
         count_slots=compile_kernel(count_slots, "kernel"),
         scatter=compile_kernel(scatter, "kernel"),
-        pairs=compile_kernel(pairs, "kernel"),
-        query=compile_kernel(query, "kernel"),
+        narrow=compile_kernel(narrow, "kernel"),
     )
 
 
@@ -629,20 +601,37 @@ class ConflictIndex:
         )
         return lo, hi, int(total[0])
 
-    def _run(self, launch: Callable[[], None]) -> tuple[NDArray[np.int64], NDArray[np.int64], Any]:
-        """Run a narrow-phase kernel, growing the output until every violation fits."""
+    def _run(
+        self, query: Segments | None = None, radius: float = 0.0, exclude: int = -1
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], Any]:
+        """The narrow phase, over the indexed fleet's own pairs (no ``query``) or the
+        ``query`` path's segments against it, the output grown until every violation fits:
+        the violating (own or query, indexed) segment pairs and their entry times."""
+        seg = self.segments
+        pairs = query is None
+        if query is None:
+            q, q_lo, q_hi, n = seg, self._lo, self._lo, self.entries
+        else:
+            q, n = query, len(query)
+            q_lo, q_hi, _ = self._cells(query, np.array([float(radius)]))
+        narrow = _kernels().narrow
         while True:
             if self._out_t.shape[0] < self._cap:
                 self._out_seg = np.zeros((self._cap, 2), np.int32)
                 self._out_t = np.zeros(self._cap)
             self._counter[0] = 0
-            launch()
+            narrow(
+                q_lo, q_hi, q.t0, q.t1, q.p0, q.p1, float(radius), int(exclude), n,
+                self._entries, self._slots, self._lo, seg.uav, seg.t0, seg.t1, seg.p0, seg.p1,
+                self.radius, self._active, self.safety_buffer, self.tol, self._mask,
+                self._out_seg, self._out_t, self._counter, self._cap, pairs,
+            )  # fmt: skip
             found = int(self._counter[0])
             if found <= self._cap:
                 break
             self._cap = found + found // 4
-        seg = self._out_seg[:found].astype(np.int64)
-        return seg[:, 0], seg[:, 1], self._out_t[:found].copy()
+        out = self._out_seg[:found].astype(np.int64)
+        return out[:, 0], out[:, 1], self._out_t[:found].copy()
 
     def pairs(self) -> ConflictPairs:
         """Every conflicting pair of active UAVs in the indexed fleet."""
@@ -651,33 +640,8 @@ class ConflictIndex:
         if self.entries == 0:
             self._pairs = ConflictPairs.empty()
             return self._pairs
-        seg = self.segments
-        k = _kernels()
-
-        def launch() -> None:
-            k.pairs(
-                self._entries,
-                self._slots,
-                self._lo,
-                seg.uav,
-                seg.t0,
-                seg.t1,
-                seg.p0,
-                seg.p1,
-                self.radius,
-                self._active,
-                self.safety_buffer,
-                self.tol,
-                self._mask,
-                self.entries,
-                self._out_seg,
-                self._out_t,
-                self._counter,
-                self._cap,
-            )
-
-        s, u, t = self._run(launch)
-        self._pairs = _reduce_pairs(seg, s, u, t)
+        s, u, t = self._run()
+        self._pairs = _reduce_pairs(self.segments, s, u, t)
         return self._pairs
 
     def query(self, path: Segments, radius: float, exclude: int = -1) -> ConflictPairs:
@@ -691,41 +655,8 @@ class ConflictIndex:
         if len(path) == 0 or self.entries == 0:
             return ConflictPairs.empty()
         own = Segments(np.zeros(len(path), np.int32), path.t0, path.t1, path.p0, path.p1)
-        q_lo, q_hi, _ = self._cells(own, np.array([float(radius)]))
         seg = self.segments
-        k = _kernels()
-
-        def launch() -> None:
-            k.query(
-                q_lo,
-                q_hi,
-                own.t0,
-                own.t1,
-                own.p0,
-                own.p1,
-                float(radius),
-                int(exclude),
-                len(own),
-                self._entries,
-                self._slots,
-                self._lo,
-                seg.uav,
-                seg.t0,
-                seg.t1,
-                seg.p0,
-                seg.p1,
-                self.radius,
-                self._active,
-                self.safety_buffer,
-                self.tol,
-                self._mask,
-                self._out_seg,
-                self._out_t,
-                self._counter,
-                self._cap,
-            )
-
-        q, u, t = self._run(launch)
+        q, u, t = self._run(own, radius, exclude)
         if q.shape[0] == 0:
             return ConflictPairs.empty()
         other = seg.uav[u]
