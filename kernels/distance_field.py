@@ -13,19 +13,14 @@ values. Unreachable voxels and obstacles get ``-1``.
 """
 
 import functools
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from dtapp.kernels.grid import free_block_func
-from dtapp.kernels.runtime import compile_kernel, taichi
+from dtapp.kernels.runtime import F64_1, I32_1, I64_1, U8_1, compile_kernel, taichi
 from dtapp.kernels.sfipp_moves import OFFSETS, need_masks
-
-F64_1 = Annotated[NDArray[np.float64], "f64", 1]
-I32_1 = Annotated[NDArray[np.int32], "i32", 1]
-I64_1 = Annotated[NDArray[np.int64], "i64", 1]
-U8_1 = Annotated[NDArray[np.uint8], "u8", 1]
 
 UNREACHABLE = -1.0
 _SETTLED = -2
@@ -43,6 +38,14 @@ def _kernel() -> Any:
         return k1 < k2 or (k1 == k2 and v1 < v2)
 
     less_f = compile_kernel(less, "func")
+
+    def put(heap_k: F64_1, heap_v: I32_1, pos: I32_1, i: int, key: float, v: int) -> None:
+        # heap entry i becomes (key, v)
+        heap_k[i] = key
+        heap_v[i] = v
+        pos[v] = i
+
+    put_f = compile_kernel(put, "func")
 
     def astar(
         free: U8_1,
@@ -94,13 +97,9 @@ def _kernel() -> Any:
                             c += 1
                         if not less_f(heap_k[c], heap_v[c], lk, lv):
                             break
-                        heap_k[i] = heap_k[c]
-                        heap_v[i] = heap_v[c]
-                        pos[heap_v[i]] = i
+                        put_f(heap_k, heap_v, pos, i, heap_k[c], heap_v[c])
                         i = c
-                    heap_k[i] = lk
-                    heap_v[i] = lv
-                    pos[lv] = i
+                    put_f(heap_k, heap_v, pos, i, lk, lv)
                 block = block_f(free, v // nyz, (v // nz) % ny, v % nz, nx, ny, nz)
                 for j in range(26):
                     mask = ti.cast(need[j], ti.i32)
@@ -125,13 +124,9 @@ def _kernel() -> Any:
                                 p = (i - 1) // 2
                                 if not less_f(key, u, heap_k[p], heap_v[p]):
                                     break
-                                heap_k[i] = heap_k[p]
-                                heap_v[i] = heap_v[p]
-                                pos[heap_v[i]] = i
+                                put_f(heap_k, heap_v, pos, i, heap_k[p], heap_v[p])
                                 i = p
-                            heap_k[i] = key
-                            heap_v[i] = u
-                            pos[u] = i
+                            put_f(heap_k, heap_v, pos, i, key, u)
             limits[1] = ti.math.inf
             if size > 0:
                 limits[1] = heap_k[0]

@@ -1,14 +1,9 @@
 """Taichi functions over the voxel grid that every search kernel shares."""
 
 import functools
-from typing import Annotated, Any
+from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
-from dtapp.kernels.runtime import compile_kernel
-
-U8_1 = Annotated[NDArray[np.uint8], "u8", 1]
+from dtapp.kernels.runtime import U8_1, compile_kernel
 
 
 @functools.cache

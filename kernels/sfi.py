@@ -44,21 +44,23 @@ the 1-byte mask and, with NFZs, one int32 per voxel and a few int32 per touched 
 import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp.kernels.runtime import compile_kernel, taichi
-
-# Kernel parameters are annotated with these for mypy; compile_kernel turns them into Taichi types.
-F64_1 = Annotated[NDArray[np.float64], "f64", 1]
-F64_2 = Annotated[NDArray[np.float64], "f64", 2]
-I32_1 = Annotated[NDArray[np.int32], "i32", 1]
-I64_1 = Annotated[NDArray[np.int64], "i64", 1]
-I32_2 = Annotated[NDArray[np.int32], "i32", 2]
-U8_1 = Annotated[NDArray[np.uint8], "u8", 1]
-I64 = Annotated[int, "i64"]
+from dtapp.kernels.runtime import (
+    F64_1,
+    F64_2,
+    I32_1,
+    I32_2,
+    I64,
+    I64_1,
+    U8_1,
+    Template,
+    compile_kernel,
+    taichi,
+)
 
 # Taichi indexes ndarrays with 32-bit integers: every array a kernel touches stays below this.
 _INDEX_LIMIT = (1 << 31) - 1
@@ -298,8 +300,7 @@ class _Kernels:
     count: Any
     scatter: Any
     merge: Any
-    block_sizes: Any
-    block_write: Any
+    blocks: Any
 
 
 @functools.cache
@@ -327,19 +328,25 @@ def _kernels() -> _Kernels:
 
     row_f = compile_kernel(row_of, "func")
 
+    def next_merged(nfz_t: F64_2, ids: I32_1, i: Template, e: int) -> Any:
+        # The next of a voxel's NFZ intervals ids[i:e] (sorted by start) merged with those
+        # that overlap or touch it, as (start, end); i moves past them.
+        a = nfz_t[ids[i], 0]
+        b = nfz_t[ids[i], 1]
+        i += 1
+        while i < e:
+            if nfz_t[ids[i], 0] > b:
+                break
+            b = ti.max(b, nfz_t[ids[i], 1])
+            i += 1
+        return ti.Vector([a, b])
+
+    merged_f = compile_kernel(next_merged, "func")
+
     def count(
-        box: I32_2,
-        row_start: I64_1,
-        nb: int,
-        base: I64,
-        n_rows: int,
-        ny: int,
-        nz: int,
-        obstacle: U8_1,
-        counts: I32_1,
-        touched: I32_1,
-        n_touched: I32_1,
-    ) -> None:
+        box: I32_2, row_start: I64_1, nb: int, base: I64, n_rows: int, ny: int, nz: int,
+        obstacle: U8_1, counts: I32_1, touched: I32_1, n_touched: I32_1,
+    ) -> None:  # fmt: skip
         # counts[f] += 1 per NFZ item on free voxel f; each voxel's first item appends f to
         # touched (in any order).
         for j in range(n_rows):
@@ -352,20 +359,9 @@ def _kernels() -> _Kernels:
                         touched[ti.atomic_add(n_touched[0], 1)] = f
 
     def scatter(
-        box: I32_2,
-        row_start: I64_1,
-        box_rank: I32_1,
-        nb: int,
-        base: I64,
-        n_rows: int,
-        ny: int,
-        nz: int,
-        obstacle: U8_1,
-        slot: I32_1,
-        t_off: I32_1,
-        cursor: I32_1,
-        ids: I32_1,
-    ) -> None:
+        box: I32_2, row_start: I64_1, box_rank: I32_1, nb: int, base: I64, n_rows: int, ny: int,
+        nz: int, obstacle: U8_1, slot: I32_1, t_off: I32_1, cursor: I32_1, ids: I32_1,
+    ) -> None:  # fmt: skip
         # The rank of the NFZ of each item, into its voxel's row of the scratch table.
         for j in range(n_rows):
             bf = row_f(box, row_start, nb, base + ti.cast(j, ti.i64), ny, nz)
@@ -378,7 +374,7 @@ def _kernels() -> _Kernels:
 
     def merge(t_off: I32_1, ids: I32_1, nfz_t: F64_2, n_safe: I32_1, n_touched: int) -> None:
         # Per touched voxel: insertion sort of its NFZ ranks (= by start time), then the
-        # number of safe pieces between the merged NFZ intervals (walk as in block_write).
+        # number of safe pieces between the merged NFZ intervals (as blocks writes them).
         for t in range(n_touched):
             o = t_off[t]
             e = t_off[t + 1]
@@ -395,96 +391,62 @@ def _kernels() -> _Kernels:
             prev = 0.0
             i = o
             while i < e:
-                a = nfz_t[ids[i], 0]
-                b = nfz_t[ids[i], 1]
-                i += 1
-                while i < e:
-                    if nfz_t[ids[i], 0] > b:
-                        break
-                    b = ti.max(b, nfz_t[ids[i], 1])
-                    i += 1
-                if a > prev:
+                ab = merged_f(nfz_t, ids, i, e)
+                if ab[0] > prev:
                     c += 1
-                prev = b
+                prev = ab[1]
             n_safe[t] = c
 
-    def block_sizes(
-        obstacle: U8_1,
-        slot: I32_1,
-        n_safe: I32_1,
-        has_nfz: int,
-        totals: I64_1,
-        n: int,
-        block: int,
-        n_blocks: int,
-    ) -> None:
-        # totals[b + 1] = number of safe intervals in voxels [b * block, (b + 1) * block).
+    def blocks(
+        obstacle: U8_1, slot: I32_1, t_off: I32_1, ids: I32_1, nfz_t: F64_2, n_safe: I32_1,
+        has_nfz: int, totals: I64_1, offsets: I64_1, starts: F64_1, ends: F64_1, n: int,
+        block: int, n_blocks: int, write: Template,
+    ) -> None:  # fmt: skip
+        # Per block of voxels [b * block, (b + 1) * block). Not write: totals[b + 1] = the
+        # number of its safe intervals. Write: serially from its prefix-summed start
+        # totals[b], the offsets and the complement within [0, inf) of each voxel's merged
+        # NFZ intervals (every gap between merged ones has positive length, the first one
+        # [0, a] is kept only if a > 0).
         for blk in range(n_blocks):
             c = ti.cast(0, ti.i64)
+            k = 0
+            if ti.static(write):
+                k = ti.cast(totals[blk], ti.i32)
             for f in range(blk * block, ti.min(blk * block + block, n)):
                 if obstacle[f] == 0:
-                    m = 1
+                    t = -1
                     if has_nfz != 0:
                         t = slot[f] - 1
-                        if t >= 0:
-                            m = n_safe[t]
-                    c += m
-            totals[blk + 1] = c
-
-    def block_write(
-        obstacle: U8_1,
-        slot: I32_1,
-        t_off: I32_1,
-        ids: I32_1,
-        nfz_t: F64_2,
-        has_nfz: int,
-        totals: I64_1,
-        offsets: I64_1,
-        starts: F64_1,
-        ends: F64_1,
-        n: int,
-        block: int,
-        n_blocks: int,
-    ) -> None:
-        # Each block, serially from its prefix-summed start: the offsets, and the complement
-        # within [0, inf) of each voxel's NFZ intervals, merged on the fly (sorted by start;
-        # overlapping or touching ones merge; every gap between merged ones has positive
-        # length, the first one [0, a] is kept only if a > 0).
-        for blk in range(n_blocks):
-            k = ti.cast(totals[blk], ti.i32)
-            for f in range(blk * block, ti.min(blk * block + block, n)):
-                if obstacle[f] == 0:
-                    prev = 0.0
-                    if has_nfz != 0:
-                        t = slot[f] - 1
+                    if ti.static(write):
+                        prev = 0.0
                         if t >= 0:
                             e = t_off[t + 1]
                             i = t_off[t]
                             while i < e:
-                                a = nfz_t[ids[i], 0]
-                                b = nfz_t[ids[i], 1]
-                                i += 1
-                                while i < e:
-                                    if nfz_t[ids[i], 0] > b:
-                                        break
-                                    b = ti.max(b, nfz_t[ids[i], 1])
-                                    i += 1
-                                if a > prev:
+                                ab = merged_f(nfz_t, ids, i, e)
+                                if ab[0] > prev:
                                     starts[k] = prev
-                                    ends[k] = a
+                                    ends[k] = ab[0]
                                     k += 1
-                                prev = b
-                    starts[k] = prev
-                    ends[k] = ti.math.inf
-                    k += 1
-                offsets[f + 1] = ti.cast(k, ti.i64)
+                                prev = ab[1]
+                        starts[k] = prev
+                        ends[k] = ti.math.inf
+                        k += 1
+                    else:
+                        m = 1
+                        if t >= 0:
+                            m = n_safe[t]
+                        c += m
+                if ti.static(write):
+                    offsets[f + 1] = ti.cast(k, ti.i64)
+            if ti.static(not write):
+                totals[blk + 1] = c
 
     return _Kernels(
         count=compile_kernel(count, "kernel"),
         scatter=compile_kernel(scatter, "kernel"),
         merge=compile_kernel(merge, "kernel"),
-        block_sizes=compile_kernel(block_sizes, "kernel"),
-        block_write=compile_kernel(block_write, "kernel"),
+        blocks=compile_kernel(blocks, "kernel"),
     )
 
 
@@ -591,7 +553,11 @@ def _write_table(
     n_blocks = -(-n // _BLOCK)
     totals = np.zeros(n_blocks + 1, np.int64)
     flag = 1 if has_nfz else 0
-    k.block_sizes(obstacle, slot, n_safe, flag, totals, n, _BLOCK, n_blocks)
+    none_i, none_f = np.zeros(1, np.int64), np.zeros(1, np.float64)
+    k.blocks(
+        obstacle, slot, t_off, ids, nfz_t, n_safe, flag, totals, none_i, none_f, none_f, n,
+        _BLOCK, n_blocks, False,
+    )  # fmt: skip
     np.cumsum(totals, out=totals)
     total = int(totals[-1])
     if total > _INDEX_LIMIT:
@@ -600,8 +566,8 @@ def _write_table(
     offsets[0] = 0
     starts = np.empty(total, np.float64)
     ends = np.empty(total, np.float64)
-    k.block_write(
-        obstacle, slot, t_off, ids, nfz_t, flag, totals, offsets, starts, ends, n, _BLOCK,
-        n_blocks,
+    k.blocks(
+        obstacle, slot, t_off, ids, nfz_t, n_safe, flag, totals, offsets, starts, ends, n,
+        _BLOCK, n_blocks, True,
     )  # fmt: skip
     return SafeIntervals(offsets, starts, ends, grid)
