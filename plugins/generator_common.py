@@ -25,7 +25,7 @@ before take-off) and ``k = deadline_slack >= 1``::
 ``T_up(back) = T_up(out)`` (the same path reversed). Taking off at ``t_init + W`` and flying
 the constructive path meets both limits, since no NFZ is active after ``t_init + W``.
 
-On a given map (``dtapp generate ... --map``, :func:`assemble_on_map`) the obstacles need not
+On a given map (``dtapp generate ... --map``, :func:`assemble` on a scenario) the obstacles need not
 be a height map. Sites are then the free voxels standing on the ground (``z = 0``) or on an
 obstacle, inside the largest connected free region (26-connected with corner cutting,
 6-connected without: a conservative reading of the no-corner-cutting rule), so every hub
@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import fields
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -250,13 +250,20 @@ def free_flight_times(
     return out
 
 
+@dataclass(frozen=True, eq=False)
+class FleetDraw:
+    """A drawn fleet, one row per UAV: its endpoints (voxels) and profiles."""
+
+    hub: IntArray
+    delivery: IntArray
+    t_init: FloatArray
+    speed: FloatArray
+    radius: FloatArray
+
+
 def build_fleet(
+    drawn: FleetDraw,
     *,
-    hub: IntArray,
-    delivery: IntArray,
-    t_init: FloatArray,
-    speed: FloatArray,
-    radius: FloatArray,
     wait: float,
     outbound: bool,
     deadline_slack: float,
@@ -267,11 +274,14 @@ def build_fleet(
 ) -> Fleet:
     """The fleet with the deadline and endurance of the module docstring (none without
     ``limits``)."""
+    hub, delivery, t_init = drawn.hub, drawn.delivery, drawn.t_init
     n = len(t_init)
     if np.any(np.all(hub == delivery, axis=1)):
         raise AssertionError("a UAV's delivery equals its hub")
     t_up = (
-        free_flight_times(mask, hub, delivery, speed, voxel_size) if limits else np.full(n, np.nan)
+        free_flight_times(mask, hub, delivery, drawn.speed, voxel_size)
+        if limits
+        else np.full(n, np.nan)
     )
     last_close = max((z.t_end for z in zones), default=-math.inf)
     ground_wait = np.maximum(0.0, last_close - t_init)
@@ -284,8 +294,8 @@ def build_fleet(
         hub=hub.astype(np.int64),
         delivery=delivery.astype(np.int64),
         t_init=t_init.astype(np.float64),
-        speed=speed.astype(np.float64),
-        radius=radius.astype(np.float64),
+        speed=drawn.speed.astype(np.float64),
+        radius=drawn.radius.astype(np.float64),
         wait=waits,
         deadline=(t_init + deadline_slack * t_up + ground_wait).astype(np.float64),
         endurance=endurance.astype(np.float64),
@@ -306,49 +316,6 @@ def other_than(rng: np.random.Generator, pool: IntArray, avoid: IntArray) -> Int
         out[clash] = pool[rng.integers(0, len(pool), int(clash.sum()))]
         clash = out == avoid
     return out
-
-
-def assemble(
-    kind: str,
-    config: Any,
-    grid: Grid,
-    obstacle_boxes: IntArray,
-    nfz_boxes: Sequence[Sequence[int]],
-    intervals: FloatArray,
-    *,
-    hub: IntArray,
-    delivery: IntArray,
-    t_init: FloatArray,
-    speed: FloatArray,
-    radius: FloatArray,
-    wait: float,
-    safety_buffer: float,
-) -> Scenario:
-    """The scenario, its limits computed against the obstacles exactly as they are written."""
-    obstacles = VoxelSet(boxes=np.asarray(obstacle_boxes, dtype=np.int64).reshape(-1, 6))
-    zones = no_fly_zones(nfz_boxes, intervals)
-    fleet = build_fleet(
-        hub=hub,
-        delivery=delivery,
-        t_init=t_init,
-        speed=speed,
-        radius=radius,
-        wait=wait,
-        outbound=config.mission == "outbound",
-        deadline_slack=float(config.deadline_slack),
-        mask=obstacles.mask(grid.shape),
-        voxel_size=grid.voxel_size,
-        zones=zones,
-    )
-    return Scenario(
-        grid=grid,
-        fleet=fleet,
-        name=scenario_name(kind, config),
-        safety_buffer=safety_buffer,
-        obstacles=obstacles,
-        no_fly_zones=zones,
-        extensions=config_extension(kind, config),
-    )
 
 
 # ----------------------------------------------------------------------------- given maps
@@ -397,54 +364,68 @@ def fresh_zone_ids(taken: Sequence[str], count: int) -> list[str]:
     return out
 
 
-def assemble_on_map(
+@dataclass(frozen=True, eq=False)
+class NewMap:
+    """A map a generator draws: its grid and its obstacles as half-open boxes."""
+
+    grid: Grid
+    obstacle_boxes: IntArray
+
+
+def assemble(
     kind: str,
     config: Any,
-    base: Scenario,
+    drawn: FleetDraw,
     nfz_boxes: Sequence[Sequence[int]],
     intervals: FloatArray,
     *,
-    hub: IntArray,
-    delivery: IntArray,
-    t_init: FloatArray,
-    speed: FloatArray,
-    radius: FloatArray,
+    on: NewMap | Scenario,
     wait: float,
     safety_buffer: float,
 ) -> Scenario:
-    """The fleet on ``base``'s map: its grid, obstacles, zones and time origin are kept."""
-    mask = base.obstacle_mask
-    ids = fresh_zone_ids([z.id for z in base.no_fly_zones], len(nfz_boxes))
-    added = tuple(
-        NoFlyZone(ids[k], z.region, z.t_start, z.t_end)
-        for k, z in enumerate(no_fly_zones(nfz_boxes, intervals))
-    )
-    zones = (*base.no_fly_zones, *added)
-    endpoints = np.concatenate([hub, delivery])
+    """The scenario of a drawn fleet and its NFZs (box ``k`` active on ``intervals[k]``).
+
+    On a :class:`NewMap`, the limits are computed against the obstacles exactly as they are
+    written. On a given map (a scenario), its grid, obstacles, zones and time origin are
+    kept, the new zones are numbered past its own, the limits are left out where no
+    constructive bound exists, and the name and the ``x-generator`` record name the map.
+    """
+    zones = no_fly_zones(nfz_boxes, intervals)
+    name = scenario_name(kind, config)
+    extensions = config_extension(kind, config)
+    time_origin = None
+    if isinstance(on, NewMap):
+        grid = on.grid
+        obstacles = VoxelSet(boxes=np.asarray(on.obstacle_boxes, dtype=np.int64).reshape(-1, 6))
+        mask = obstacles.mask(grid.shape)
+        limits = True
+    else:
+        grid, obstacles, mask = on.grid, on.obstacles, on.obstacle_mask
+        ids = fresh_zone_ids([z.id for z in on.no_fly_zones], len(zones))
+        added = (NoFlyZone(ids[k], z.region, z.t_start, z.t_end) for k, z in enumerate(zones))
+        zones = (*on.no_fly_zones, *added)
+        limits = has_constructive_bound(mask, np.concatenate([drawn.hub, drawn.delivery]))
+        extensions["x-generator"]["map"] = on.name
+        extensions = {**on.extensions, **extensions}
+        name = (f"{on.name}-" if on.name else "") + name
+        time_origin = on.time_origin
     fleet = build_fleet(
-        hub=hub,
-        delivery=delivery,
-        t_init=t_init,
-        speed=speed,
-        radius=radius,
+        drawn,
         wait=wait,
         outbound=config.mission == "outbound",
         deadline_slack=float(config.deadline_slack),
         mask=mask,
-        voxel_size=base.grid.voxel_size,
+        voxel_size=grid.voxel_size,
         zones=zones,
-        limits=has_constructive_bound(mask, endpoints),
+        limits=limits,
     )
-    record = config_extension(kind, config)
-    record["x-generator"]["map"] = base.name
-    prefix = f"{base.name}-" if base.name else ""
     return Scenario(
-        grid=base.grid,
+        grid=grid,
         fleet=fleet,
-        name=prefix + scenario_name(kind, config),
+        name=name,
         safety_buffer=safety_buffer,
-        obstacles=base.obstacles,
+        obstacles=obstacles,
         no_fly_zones=zones,
-        time_origin=base.time_origin,
-        extensions={**base.extensions, **record},
+        time_origin=time_origin,
+        extensions=extensions,
     )

@@ -65,6 +65,7 @@ the map's own ids; the name is the map's name, a dash, and the generator's name.
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -83,6 +84,14 @@ SAFETY_BUFFER_M = 0.5
 def _help(text: str, tag: str = "") -> dict[str, str]:
     """Field metadata: CLI help, and the tag naming a non-default value in the scenario name."""
     return {"help": text, "tag": tag} if tag else {"help": text}
+
+
+def _streams(config: Any, config_type: type[Any], needs: str) -> list[np.random.Generator]:
+    """The random streams of a generator's ``config``: map, fleet, NFZs (module docstring)."""
+    if not isinstance(config, config_type):
+        raise TypeError(f"{needs}, got {type(config).__name__}")
+    streams: list[np.random.Generator] = np.random.default_rng(config.seed).spawn(3)
+    return streams
 
 
 def _check_common(config: Any) -> None:
@@ -142,83 +151,74 @@ def _mcs_nfz_box(rng: np.random.Generator, shape: tuple[int, int, int] = MCS_SHA
     return [x0, y0, z0, x0 + sx, y0 + sy, z1]
 
 
+def _assemble(
+    kind: str,
+    config: Any,
+    drawn: gc.FleetDraw,
+    nfz_rng: np.random.Generator,
+    intervals: gc.FloatArray,
+    nfz_box: Callable[..., list[int]],
+    endpoints: gc.IntArray,
+    on: gc.NewMap | Scenario,
+) -> Scenario:
+    """The scenario of a drawn fleet on its map: NFZ boxes drawn by ``nfz_box`` (scaled to
+    the grid) clear of the ``endpoints``, active on ``intervals``."""
+    shape = on.grid.shape
+    boxes = gc.place_boxes(nfz_rng, config.nfz, lambda rng: nfz_box(rng, shape), endpoints)
+    return gc.assemble(
+        kind, config, drawn, boxes, intervals, on=on, wait=WAIT_S, safety_buffer=SAFETY_BUFFER_M
+    )
+
+
+def _map_sites(base: Scenario) -> gc.IntArray:
+    """The sites of a given map (see :mod:`dtapp.plugins.generator_common`)."""
+    mask = base.obstacle_mask
+    return gc.standing_sites(mask, gc.free_region(mask, base.grid.corner_cutting))
+
+
 class McsGenerator:
     """``mcs``: the paper's Section 5 Monte Carlo map and fleet."""
 
     config_type = McsConfig
 
     def generate(self, config: McsConfig) -> Scenario:
-        if not isinstance(config, McsConfig):
-            raise TypeError(f"mcs needs an McsConfig, got {type(config).__name__}")
-        map_rng, fleet_rng, nfz_rng = np.random.default_rng(config.seed).spawn(3)
+        map_rng, fleet_rng, nfz_rng = _streams(config, McsConfig, "mcs needs an McsConfig")
         height = gc.column_heights(map_rng, MCS_SHAPE, config.density, MCS_OBSTACLE_LEVELS)
-        n = config.agents
-        sites = np.arange(height.size, dtype=np.int64)
-        rounds = max(1, math.ceil(n / len(sites)))
-        hub_flat = np.concatenate([fleet_rng.permutation(sites) for _ in range(rounds)])[:n]
-        delivery_flat = gc.other_than(fleet_rng, sites, hub_flat)
-        t_init = fleet_rng.uniform(1.0, 1000.0, n)
-        speed = fleet_rng.uniform(1.0, 5.0, n)
-        radius = fleet_rng.uniform(0.5, 2.0, n)
-        hub, delivery = gc.site_cells(hub_flat, height), gc.site_cells(delivery_flat, height)
-        intervals = np.sort(nfz_rng.uniform(*MCS_NFZ_WINDOW, (config.nfz, 2)), axis=1)
-        boxes = gc.place_boxes(nfz_rng, config.nfz, _mcs_nfz_box, np.concatenate([hub, delivery]))
-        return gc.assemble(
-            "mcs",
-            config,
-            Grid(shape=MCS_SHAPE, voxel_size=1.0, corner_cutting=True),
-            gc.columns_to_boxes(height),
-            boxes,
-            intervals,
-            hub=hub,
-            delivery=delivery,
-            t_init=t_init,
-            speed=speed,
-            radius=radius,
-            wait=WAIT_S,
-            safety_buffer=SAFETY_BUFFER_M,
-        )
+        sites = gc.site_cells(np.arange(height.size, dtype=np.int64), height)
+        grid = Grid(shape=MCS_SHAPE, voxel_size=1.0, corner_cutting=True)
+        on = gc.NewMap(grid, gc.columns_to_boxes(height))
+        return self._scenario(config, sites, fleet_rng, nfz_rng, on)
 
     def generate_on(self, config: McsConfig, base: Scenario) -> Scenario:
         """The fleet (and ``nfz`` more NFZs) on ``base``'s map (see the module docstring)."""
-        if not isinstance(config, McsConfig):
-            raise TypeError(f"mcs needs an McsConfig, got {type(config).__name__}")
-        _, fleet_rng, nfz_rng = np.random.default_rng(config.seed).spawn(3)
-        mask = base.obstacle_mask
-        cells = gc.standing_sites(mask, gc.free_region(mask, base.grid.corner_cutting))
-        n = config.agents
-        sites = np.arange(len(cells), dtype=np.int64)
-        if n and len(sites) < 2:
+        _, fleet_rng, nfz_rng = _streams(config, McsConfig, "mcs needs an McsConfig")
+        sites = _map_sites(base)
+        if config.agents and len(sites) < 2:
             raise ValueError(f"--map: {base.name!r} has {len(sites)} site(s), need two")
-        rounds = max(1, math.ceil(n / max(1, len(sites))))
-        hub_at = np.concatenate([fleet_rng.permutation(sites) for _ in range(rounds)])[:n]
-        delivery_at = gc.other_than(fleet_rng, sites, hub_at)
+        return self._scenario(config, sites, fleet_rng, nfz_rng, base)
+
+    @staticmethod
+    def _scenario(
+        config: McsConfig,
+        sites: gc.IntArray,
+        fleet_rng: np.random.Generator,
+        nfz_rng: np.random.Generator,
+        on: gc.NewMap | Scenario,
+    ) -> Scenario:
+        """Each UAV its own hub among the sites (until there are more UAVs than sites) and a
+        uniform other site to deliver to; then the NFZs."""
+        n = config.agents
+        at = np.arange(len(sites), dtype=np.int64)
+        rounds = max(1, math.ceil(n / max(1, len(at))))
+        hub_at = np.concatenate([fleet_rng.permutation(at) for _ in range(rounds)])[:n]
+        delivery_at = gc.other_than(fleet_rng, at, hub_at)
         t_init = fleet_rng.uniform(1.0, 1000.0, n)
         speed = fleet_rng.uniform(1.0, 5.0, n)
         radius = fleet_rng.uniform(0.5, 2.0, n)
-        hub, delivery = cells[hub_at], cells[delivery_at]
+        drawn = gc.FleetDraw(sites[hub_at], sites[delivery_at], t_init, speed, radius)
         intervals = np.sort(nfz_rng.uniform(*MCS_NFZ_WINDOW, (config.nfz, 2)), axis=1)
-        shape = base.grid.shape
-        boxes = gc.place_boxes(
-            nfz_rng,
-            config.nfz,
-            lambda rng: _mcs_nfz_box(rng, shape),
-            np.concatenate([hub, delivery]),
-        )
-        return gc.assemble_on_map(
-            "mcs",
-            config,
-            base,
-            boxes,
-            intervals,
-            hub=hub.reshape(-1, 3),
-            delivery=delivery.reshape(-1, 3),
-            t_init=t_init,
-            speed=speed,
-            radius=radius,
-            wait=WAIT_S,
-            safety_buffer=SAFETY_BUFFER_M,
-        )
+        ends = np.concatenate([drawn.hub, drawn.delivery])
+        return _assemble("mcs", config, drawn, nfz_rng, intervals, _mcs_nfz_box, ends, on)
 
 
 # ----------------------------------------------------------------------------- city
@@ -365,107 +365,64 @@ class CityGenerator:
     config_type = CityConfig
 
     def generate(self, config: CityConfig) -> Scenario:
-        if not isinstance(config, CityConfig):
-            raise TypeError(f"city needs a CityConfig, got {type(config).__name__}")
-        map_rng, fleet_rng, nfz_rng = np.random.default_rng(config.seed).spawn(3)
+        map_rng, fleet_rng, nfz_rng = _streams(config, CityConfig, "city needs a CityConfig")
         buildings = city_buildings(map_rng)
         hubs = city_hubs(map_rng)
         height = gc.boxes_height(CITY_SHAPE, buildings)
         square = (hubs[:, None] + np.vstack([np.zeros(3, np.int64), RING])).reshape(-1, 3)
         if np.any(height[square[:, 0], square[:, 1]]):
             raise AssertionError("a hub or one of its neighbours is not in a street")
-        n = config.agents
-        own = fleet_rng.integers(0, 3, n)
-        draw = fleet_rng.random(n)
-        roof_pool = np.flatnonzero(height > 0)
         ground = height == 0
         ground[hubs[:, 0], hubs[:, 1]] = False
-        ground_pool = np.flatnonzero(ground)
-        roof = roof_pool[fleet_rng.integers(0, len(roof_pool), n)]
-        street = ground_pool[fleet_rng.integers(0, len(ground_pool), n)]
-        other = (own + fleet_rng.integers(1, 3, n)) % 3
-        next_to = hubs[other] + RING[fleet_rng.integers(0, len(RING), n)]
-        inter = draw < config.inter_hub
-        on_roof = draw < config.inter_hub + (1.0 - config.inter_hub) * CITY_ROOFTOP_SHARE
-        delivery = np.where(
-            inter[:, None],
-            next_to,
-            gc.site_cells(np.where(on_roof, roof, street), height),
-        )
-        hub = hubs[own]
-        t_init = CITY_T_MAX - fleet_rng.uniform(0.0, CITY_T_MAX, n)
-        speed = fleet_rng.uniform(1.5, 3.0, n)
-        radius = fleet_rng.uniform(1.0, 2.0, n)
-        intervals = _city_intervals(nfz_rng, config.nfz)
-        endpoints = np.concatenate([hubs, delivery])
-        boxes = gc.place_boxes(nfz_rng, config.nfz, _city_nfz_box, endpoints)
-        return gc.assemble(
-            "city",
-            config,
-            Grid(shape=CITY_SHAPE, voxel_size=1.0, corner_cutting=True),
-            buildings,
-            boxes,
-            intervals,
-            hub=hub,
-            delivery=delivery,
-            t_init=t_init,
-            speed=speed,
-            radius=radius,
-            wait=WAIT_S,
-            safety_buffer=SAFETY_BUFFER_M,
-        )
+        roofs = gc.site_cells(np.flatnonzero(height > 0), height)
+        streets = gc.site_cells(np.flatnonzero(ground), height)
+        grid = Grid(shape=CITY_SHAPE, voxel_size=1.0, corner_cutting=True)
+        on = gc.NewMap(grid, buildings)
+        return self._scenario(config, hubs, roofs, streets, fleet_rng, nfz_rng, on)
 
     def generate_on(self, config: CityConfig, base: Scenario) -> Scenario:
         """Three hubs and the fleet (and ``nfz`` more NFZs) on ``base``'s map."""
-        if not isinstance(config, CityConfig):
-            raise TypeError(f"city needs a CityConfig, got {type(config).__name__}")
-        map_rng, fleet_rng, nfz_rng = np.random.default_rng(config.seed).spawn(3)
-        mask = base.obstacle_mask
-        cells = gc.standing_sites(mask, gc.free_region(mask, base.grid.corner_cutting))
+        map_rng, fleet_rng, nfz_rng = _streams(config, CityConfig, "city needs a CityConfig")
+        cells = _map_sites(base)
         hubs = _map_hubs(map_rng, cells, base.grid.shape)
+        is_hub = (cells[:, None, :] == hubs[None, :, :]).all(axis=2).any(axis=1)
+        roofs = cells[(cells[:, 2] > 0) & ~is_hub]
+        streets = cells[(cells[:, 2] == 0) & ~is_hub]
+        roofs = roofs if len(roofs) else streets
+        streets = streets if len(streets) else roofs
+        if config.agents and not len(streets):
+            raise ValueError(f"--map: {base.name!r} has no delivery site besides the hubs")
+        return self._scenario(config, hubs, roofs, streets, fleet_rng, nfz_rng, base)
+
+    @staticmethod
+    def _scenario(
+        config: CityConfig,
+        hubs: gc.IntArray,
+        roofs: gc.IntArray,
+        streets: gc.IntArray,
+        fleet_rng: np.random.Generator,
+        nfz_rng: np.random.Generator,
+        on: gc.NewMap | Scenario,
+    ) -> Scenario:
+        """Each UAV a uniform hub; ``inter_hub`` of them deliver next to another hub, of the
+        rest 60% to a rooftop and 40% to the street (module docstring); then the NFZs."""
         n = config.agents
         own = fleet_rng.integers(0, 3, n)
         draw = fleet_rng.random(n)
-        is_hub = (cells[:, None, :] == hubs[None, :, :]).all(axis=2).any(axis=1)
-        roof_pool = cells[(cells[:, 2] > 0) & ~is_hub]
-        ground_pool = cells[(cells[:, 2] == 0) & ~is_hub]
-        roof_pool = roof_pool if len(roof_pool) else ground_pool
-        ground_pool = ground_pool if len(ground_pool) else roof_pool
-        if n and not len(ground_pool):
-            raise ValueError(f"--map: {base.name!r} has no delivery site besides the hubs")
-        roof = roof_pool[fleet_rng.integers(0, len(roof_pool), n)]
-        street = ground_pool[fleet_rng.integers(0, len(ground_pool), n)]
+        roof = roofs[fleet_rng.integers(0, len(roofs), n)]
+        street = streets[fleet_rng.integers(0, len(streets), n)]
         other = (own + fleet_rng.integers(1, 3, n)) % 3
         next_to = hubs[other] + RING[fleet_rng.integers(0, len(RING), n)]
         inter = draw < config.inter_hub
         on_roof = draw < config.inter_hub + (1.0 - config.inter_hub) * CITY_ROOFTOP_SHARE
         delivery = np.where(inter[:, None], next_to, np.where(on_roof[:, None], roof, street))
-        hub = hubs[own]
         t_init = CITY_T_MAX - fleet_rng.uniform(0.0, CITY_T_MAX, n)
         speed = fleet_rng.uniform(1.5, 3.0, n)
         radius = fleet_rng.uniform(1.0, 2.0, n)
+        drawn = gc.FleetDraw(hubs[own], delivery.reshape(-1, 3), t_init, speed, radius)
         intervals = _city_intervals(nfz_rng, config.nfz)
-        shape = base.grid.shape
-        boxes = gc.place_boxes(
-            nfz_rng,
-            config.nfz,
-            lambda rng: _city_nfz_box(rng, shape),
-            np.concatenate([hubs, delivery.reshape(-1, 3)]),
-        )
-        return gc.assemble_on_map(
-            "city",
-            config,
-            base,
-            boxes,
-            intervals,
-            hub=hub.reshape(-1, 3),
-            delivery=delivery.reshape(-1, 3),
-            t_init=t_init,
-            speed=speed,
-            radius=radius,
-            wait=WAIT_S,
-            safety_buffer=SAFETY_BUFFER_M,
-        )
+        ends = np.concatenate([hubs, drawn.delivery])
+        return _assemble("city", config, drawn, nfz_rng, intervals, _city_nfz_box, ends, on)
 
 
 HUB_SPACING = 3
