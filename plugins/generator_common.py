@@ -44,43 +44,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from dtapp.model import MISSIONS, SQRT2, Fleet, Grid, NoFlyZone, Scenario, VoxelSet
+from dtapp.model import SQRT2, Fleet, Grid, NoFlyZone, Scenario, VoxelSet
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
 
-# ----------------------------------------------------------------------------- config checks
-
-
-def _flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
-
-
-def check_int(name: str, value: Any, *, ge: int) -> None:
-    """``value`` is an integer (not a bool) ``>= ge``; the error names the CLI flag."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise ValueError(f"{_flag(name)}: must be an integer, got {value!r}")
-    if value < ge:
-        raise ValueError(f"{_flag(name)}: must be >= {ge}, got {value}")
-
-
-def check_number(
-    name: str, value: Any, *, ge: float, lt: float | None = None, le: float | None = None
-) -> None:
-    """``value`` is a finite number ``>= ge`` (and ``< lt``, ``<= le``); errors name the flag."""
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f"{_flag(name)}: must be a number, got {value!r}")
-    if lt is not None and not ge <= value < lt:
-        raise ValueError(f"{_flag(name)}: must be in [{ge:g}, {lt:g}), got {value!r}")
-    if le is not None and not ge <= value <= le:
-        raise ValueError(f"{_flag(name)}: must be in [{ge:g}, {le:g}], got {value!r}")
-    if not (math.isfinite(value) and value >= ge):
-        raise ValueError(f"{_flag(name)}: must be >= {ge:g}, got {value!r}")
-
-
-def check_mission(value: Any) -> None:
-    if value not in MISSIONS:
-        raise ValueError(f"--mission: must be one of {list(MISSIONS)}, got {value!r}")
+# ----------------------------------------------------------------------------- names
 
 
 def scenario_name(kind: str, config: Any) -> str:

@@ -88,7 +88,6 @@ the law where the paper's pseudo-code is loose:
 from __future__ import annotations
 
 import heapq
-import itertools
 import math
 
 import numpy as np
@@ -109,6 +108,7 @@ from dtapp.search.legs import (
     move_duration,
 )
 from dtapp.search.pruning import OFFSETS, sector_index
+from dtapp.search.reference_path import backtrack
 from dtapp.search.reference_traffic import ReferenceTraffic
 
 Cell = tuple[int, int, int]
@@ -356,7 +356,7 @@ def plan_leg_reference(
                 done[expanded % CLOSED_LABELS] = label
             expanded += 1
             if c == goal_cell:
-                rows = _backtrack(n, cells, arrival, departed, parent, request.on_ground)
+                rows = backtrack(n, cells, arrival, departed, parent, request.on_ground)
                 return LegResult("found", *rows, expanded, seq + 1, c_n)
             if expanded >= options.max_expansions:
                 return LegResult("budget", _EMPTY_CELLS, _EMPTY_TIMES, expanded, seq + 1)
@@ -409,31 +409,3 @@ def _step(c: Cell, j: int) -> Cell:
 
 def _is(c: Cell, j: int, target: Cell) -> bool:
     return _step(c, j) == target
-
-
-def _backtrack(
-    n: int,
-    cells: list[Cell],
-    arrival: list[float],
-    departed: list[float],
-    parent: list[int],
-    on_ground: bool,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The rows from the root to node ``n``, with a hover row wherever a departure waited.
-
-    On the ground at the start the path simply begins at the take-off time."""
-    chain = []
-    while n >= 0:
-        chain.append(n)
-        n = parent[n]
-    chain.reverse()
-    root = chain[0]
-    first = departed[chain[1]] if on_ground and len(chain) > 1 else arrival[root]
-    rows: list[tuple[Cell, float]] = [(cells[root], first)]
-    for p, m in itertools.pairwise(chain):
-        if departed[m] > rows[-1][1]:
-            rows.append((cells[p], departed[m]))
-        rows.append((cells[m], arrival[m]))
-    out_cells = np.array([r[0] for r in rows], dtype=np.int64).reshape(-1, 3)
-    out_times = np.array([r[1] for r in rows], dtype=np.float64)
-    return out_cells, out_times
