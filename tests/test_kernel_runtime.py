@@ -202,7 +202,7 @@ def test_kernels_compile_on_first_use(tmp_path: Path) -> None:
         [sys.executable, "-c", code.format(out=out)], capture_output=True, text=True, check=True
     )
     planned, after = json.loads(done.stdout.splitlines()[-1])
-    assert "dtapp.kernels.sfipp.search_traffic" in planned
+    assert "dtapp.kernels.sfipp_kernel.search_traffic" in planned
     assert not [k for k in planned if k.startswith("dtapp.kernels.distance_field.")]
     assert set(after) - set(planned) == {
         "dtapp.kernels.distance_field.astar",
