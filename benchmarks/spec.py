@@ -23,7 +23,7 @@ from dtapp.config import PlanConfig
 
 GENERATORS = ("mcs", "city")
 _PLAN_FIELDS = {f.name for f in dataclasses.fields(PlanConfig)} - {"time_limit", "seed"}
-_VARIANT_META = {"label", "description"}
+_VARIANT_META = {"label", "description", "base"}
 
 
 class SpecError(ValueError):
@@ -194,7 +194,9 @@ def load(name_or_path: str) -> Experiment:
 
 def shared_variants() -> dict[str, Variant]:
     text = resources.files(__package__).joinpath("variants.toml").read_text(encoding="utf-8")
-    return _variants(_toml(text, "variants.toml").get("variants", {}), "variants.toml: variants")
+    return _variants(
+        _toml(text, "variants.toml").get("variants", {}), "variants.toml: variants", {}
+    )
 
 
 def parse(text: str, where: str) -> Experiment:
@@ -206,7 +208,7 @@ def parse(text: str, where: str) -> Experiment:
         raise SpecError(f"{where}: generator: must be one of {', '.join(GENERATORS)}")
     pool = shared_variants()
     defined = r.table("define")
-    pool.update(_variants(defined, f"{where}: define"))
+    pool.update(_variants(defined, f"{where}: define", pool))
     names = r.items("variants", str) if "variants" in doc else list(defined)
     if not names:
         raise SpecError(f"{where}: variants: none given")
@@ -258,13 +260,21 @@ def _toml(text: str, where: str) -> dict[str, Any]:
         raise SpecError(f"{where}: not valid TOML: {exc}") from None
 
 
-def _variants(table: dict[str, Any], where: str) -> dict[str, Variant]:
-    out = {}
+def _variants(table: dict[str, Any], where: str, known: dict[str, Variant]) -> dict[str, Variant]:
+    """The variants of ``table``; ``base = "NAME"`` starts one from the values of a variant
+    in ``known`` or defined above it in ``table`` (an ablation: one option changed)."""
+    out: dict[str, Variant] = {}
     for name, body in table.items():
         at = f"{where}.{name}"
         if not isinstance(body, dict):
             raise SpecError(f"{at}: must be a table")
         values = {k: v for k, v in body.items() if k not in _VARIANT_META}
+        if "base" in body:
+            ref = body["base"]
+            base = (out.get(ref) or known.get(ref)) if isinstance(ref, str) else None
+            if base is None:
+                raise SpecError(f"{at}.base: unknown variant {ref!r}")
+            values = {**base.values, **values}
         for key in values:
             if key not in _PLAN_FIELDS:
                 raise SpecError(

@@ -10,7 +10,7 @@ import pytest
 from dtapp.benchmarks import harness
 from dtapp.benchmarks.harness import read_results, run_experiment
 from dtapp.benchmarks.report import summarize
-from dtapp.benchmarks.spec import SpecError, builtin_names, load, parse
+from dtapp.benchmarks.spec import SpecError, builtin_names, load, parse, shared_variants
 from dtapp.cli import main
 
 TINY = """
@@ -130,9 +130,27 @@ def test_builtin_experiments_load_with_the_papers_figures() -> None:
     assert (config.pruning, config.heuristic, config.max_traffic_wait, config.acceptance) == (
         "directional-paper",
         "euclidean",
-        0.0,
+        120.0,
         "all-planned",
     )
+
+
+def test_a_variant_with_a_base_changes_only_its_own_options() -> None:
+    text = TINY + '\n[define.a]\nbase = "paper-faithful"\npruning = "none"\n'
+    text += '\n[define.b]\nbase = "a"\nheuristic = "octile"\n'
+    pool = {
+        v.name: v
+        for v in parse(
+            text.replace('variants = ["dtapp-iicr", "pp"]', 'variants = ["a", "b"]'), "t"
+        ).variants
+    }
+    faithful = shared_variants()["paper-faithful"].values
+    assert pool["a"].values == {**faithful, "pruning": "none"}
+    assert pool["b"].values == {**faithful, "pruning": "none", "heuristic": "octile"}
+    for name, variant in shared_variants().items():
+        if name.startswith("paper-faithful+"):
+            changed = {k for k, v in variant.values.items() if faithful.get(k) != v}
+            assert len(changed) == 1, name
 
 
 @pytest.mark.parametrize(
@@ -142,6 +160,7 @@ def test_builtin_experiments_load_with_the_papers_figures() -> None:
         (TINY.replace('"pp"]', '"nope"]'), "unknown variant 'nope'"),
         (TINY.replace("seeds = 2", 'seeds = "2"'), "seeds: must be an integer"),
         (TINY + '\n[define.x]\nprunning = "none"\n', "define.x.prunning: not a plan option"),
+        (TINY + '\n[define.x]\nbase = "nope"\n', "define.x.base: unknown variant 'nope'"),
         (TINY.replace("agents = [10]", "agents = 10"), "agents: must be a list"),
         ("name = ", "not valid TOML"),
     ],
