@@ -56,6 +56,10 @@ class PlanConfig:
     """Order in which a neighbourhood's UAVs are replanned: a seeded random order each
     iteration (default, as MAPF-LNS2: the same order would keep rebuilding the same plan) or
     the priority order (the paper)."""
+    blocked_arrivals: bool = True
+    """Order conflict-free states of the leg search no earlier than the goal's first instant
+    at which a conflict-free arrival is possible (:mod:`dtapp.search.goal_windows`; the order
+    only, never a prune); ``False``: the paper's order ``(c, f)`` alone."""
     window_takeoff: bool = True
     """Delay the take-off of an outbound leg whose delivery is busy to the delivery's first
     clear window, and one that takes off into traffic to the hub's next clear window

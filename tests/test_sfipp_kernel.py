@@ -413,7 +413,9 @@ def test_agrees_with_the_reference_with_traffic() -> None:
     seen: Counter[str] = Counter()
     for seed in range(24):
         s, options = traffic_scenario(seed)
-        options = dataclasses.replace(options, late_entries=seed % 3 == 2)
+        options = dataclasses.replace(
+            options, late_entries=seed % 3 == 2, blocked_arrivals=seed % 4 != 3
+        )
         space = search_space(s)
         soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
 
@@ -435,6 +437,7 @@ def test_agrees_with_the_reference_with_traffic() -> None:
             seen["airborne"] += int(not request.on_ground)
             seen["late entries"] += int(options.late_entries)
             seen["none" if options.pruning.keep.all() else options.pruning.policy] += 1
+            seen["no blocked arrivals"] += int(not options.blocked_arrivals and soft is not None)
             if reference.found and request.on_ground:
                 seen["ground delay"] += int(reference.times[0] > request.depart)
             return reference
@@ -444,7 +447,8 @@ def test_agrees_with_the_reference_with_traffic() -> None:
             if result.path is not None:
                 soft.insert(row, path_segments(result.path, row, s.grid.voxel_size))
     print(seen)
-    for what in ("conflicts", "handover", "airborne", "ground delay", "partial", "defer"):
+    checked = ("conflicts", "handover", "airborne", "ground delay", "partial", "defer")
+    for what in (*checked, "no blocked arrivals"):
         assert seen[what] >= 5, seen
     assert seen["conflicts"] < seen["leg"] / 2, seen
 
@@ -497,6 +501,7 @@ def test_random_legs_against_traffic_agree() -> None:
                 heuristic_weight=1.5 if i % 3 == 1 else 1.0,
                 landmarks=landmark_table(space, [goal, tuple(s.fleet.hub[0])], i),
                 late_entries=i % 2 == 1,
+                blocked_arrivals=i != 3,
             )
             me = int(rng.integers(-1, len(s.fleet)))
             what = f"seed {seed}, request {i}: {request}, row {me}"

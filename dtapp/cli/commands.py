@@ -123,6 +123,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             priority=args.priority,
             repair_expansions=args.repair_expansions,
             window_takeoff=args.window_takeoff == "on",
+            blocked_arrivals=args.blocked_arrivals == "on",
             interleave_handovers=args.interleave_handovers == "on",
             time_limit=args.time_limit,
             improve=args.improve,

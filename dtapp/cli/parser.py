@@ -139,6 +139,13 @@ def build_parser() -> argparse.ArgumentParser:
         "off into traffic (default on; off: the paper)",
     )
     plan.add_argument(
+        "--blocked-arrivals",
+        choices=["on", "off"],
+        default="on",
+        help="order conflict-free states no earlier than the goal's first instant at which "
+        "a conflict-free arrival is possible (default on; off: the paper's order)",
+    )
+    plan.add_argument(
         "--interleave-handovers",
         choices=["on", "off"],
         default="on",

@@ -93,6 +93,10 @@ class SearchOptions:
     landmarks: LandmarkTable | None = None
     """Distance fields that strengthen the heuristic to ``max(h, landmark bound)``
     (:mod:`dtapp.search.landmarks`); ``None``: the plain heuristic (the paper)."""
+    blocked_arrivals: bool = True
+    """Raise conflict-free states to the goal's first clear arrival in the order (see
+    :mod:`dtapp.search.sfipp_reference`); ``False``: the paper's order ``(c, f)``, with no goal
+    blocks whatever the request carries."""
     late_entries: bool = False
     """Also try each conflict-free move into a voxel near the goal at its first free
     departure after the traffic it would next meet has passed (see

@@ -38,6 +38,8 @@ from dtapp.search.pruning import OFFSETS
 
 _cache: weakref.WeakKeyDictionary[SearchSpace, CompiledSearch] = weakref.WeakKeyDictionary()
 _lock = threading.Lock()
+_NO_BLOCKS = np.zeros((0, 2), np.float64)
+"""The goal blocks of a search without blocked arrivals (``SearchOptions.blocked_arrivals``)."""
 
 
 def compiled_search(space: SearchSpace) -> CompiledSearch:
@@ -177,7 +179,7 @@ def plan_leg_kernel(
     """
     index = traffic_index(soft) if isinstance(soft, SoftObstacles) else soft
     table = options.landmarks
-    blocks = request.goal_blocks
+    blocks = request.goal_blocks if options.blocked_arrivals else _NO_BLOCKS
     if blocks is None and index is not None and index.n_seg > index.n_dead:
         blocks = goal_blocks(index, space.voxel_size, request, self_row)
     outcome = compiled_search(space).plan(

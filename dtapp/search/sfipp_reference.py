@@ -48,7 +48,8 @@ the law where the paper's pseudo-code is loose:
   conflicts is left), ``at_f`` for those of the ``partial`` policy (after the nodes of equal
   ``f``), both 0 otherwise: a pruned neighbour that avoids traffic beats a promising one that
   meets it.
-- **Blocked arrivals** (with traffic, :mod:`dtapp.search.goal_windows`): a state with no conflict
+- **Blocked arrivals** (with traffic and ``SearchOptions.blocked_arrivals``,
+  :mod:`dtapp.search.goal_windows`): a state with no conflict
   whose earliest arrival ``g + h`` falls in a time at which no conflict-free arrival is
   possible is *raised*: its ``f`` becomes the first clear instant after it. On equal ``f``
   a node at the goal goes first (rank ``-inf``), then raised states nearest the goal first
@@ -148,7 +149,7 @@ def plan_leg_reference(
     sfi = space.intervals
     keep, policy = options.pruning.keep, options.pruning.policy
     traffic = ReferenceTraffic(soft, self_row, request.radius, vs)
-    blocks = request.goal_blocks
+    blocks = request.goal_blocks if options.blocked_arrivals else np.zeros((0, 2), np.float64)
     if blocks is None:
         blocks = traffic.goal_blocks(request)
 

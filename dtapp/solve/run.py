@@ -166,6 +166,7 @@ def start_run(scenario: Scenario, config: PlanConfig, parts: Parts) -> Run:
         heuristic_weight=config.heuristic_weight,
         landmarks=landmarks,
         window_takeoff=config.window_takeoff,
+        blocked_arrivals=config.blocked_arrivals,
     )
     run = Run(
         scenario=scenario,
