@@ -20,7 +20,7 @@ all time-overlapping segment pairs, for tests.
 import functools
 import itertools
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -276,32 +276,6 @@ class _Kernels:
     narrow: Any
 
 
-class _Fleet(NamedTuple):
-    """The indexed segments inside the narrow-phase kernel."""
-
-    entries: Any
-    slots: Any
-    lo: Any
-    uav: Any
-    t0: Any
-    t1: Any
-    p0: Any
-    p1: Any
-    radius: Any
-    active: Any
-    buffer: Any
-    tol: Any
-
-
-class _Found(NamedTuple):
-    """Where the narrow phase appends violating segment pairs (through an atomic counter)."""
-
-    seg: Any
-    t: Any
-    counter: Any
-    cap: Any
-
-
 @functools.cache
 def _kernels() -> _Kernels:
     ti = taichi()
@@ -344,38 +318,6 @@ def _kernels() -> _Kernels:
         return ti.Vector([hit, when])
 
     cpa_f = compile_kernel(cpa, "func")
-
-    def candidate(
-        fl: Template, j: int, tb: int, cx: int, cy: int, first: Any, skip_uav: int, me: int,
-        r_me: float, t0s: float, t1s: float, p0s: Any, p1s: Any, out: Template,
-    ) -> None:  # fmt: skip
-        # Entry j of cell (tb, cx, cy) against segment me (lowest cell first, radius r_me):
-        # the same cell (not a hash collision), another active UAV than skip_uav, and the
-        # first cell the two share; then the exact test, a hit appended as (me, segment).
-        u = fl.entries[j, 0]
-        uu = fl.uav[u]
-        if (
-            fl.entries[j, 1] == tb
-            and fl.entries[j, 2] == cx
-            and fl.entries[j, 3] == cy
-            and uu != skip_uav
-            and fl.active[uu] != 0
-            and ti.max(first[0], fl.lo[u, 0]) == tb
-            and ti.max(first[1], fl.lo[u, 1]) == cx
-            and ti.max(first[2], fl.lo[u, 2]) == cy
-        ):
-            rt = r_me + fl.radius[uu] + fl.buffer - fl.tol
-            p0u = ti.Vector([fl.p0[u, 0], fl.p0[u, 1], fl.p0[u, 2]])
-            p1u = ti.Vector([fl.p1[u, 0], fl.p1[u, 1], fl.p1[u, 2]])
-            res = cpa_f(t0s, t1s, p0s, p1s, fl.t0[u], fl.t1[u], p0u, p1u, rt)
-            if res[0] != 0.0:
-                k = ti.atomic_add(out.counter[0], 1)
-                if k < out.cap:
-                    out.seg[k, 0] = me
-                    out.seg[k, 1] = u
-                    out.t[k] = res[1]
-
-    candidate_f = compile_kernel(candidate, "func")
 
     def cells(
         uav: I32_1,
@@ -431,39 +373,65 @@ def _kernels() -> _Kernels:
         buffer: float, tol: float, mask: int, out_seg: I32_2, out_t: F64_1, counter: I32_1,
         cap: int, pairs: Template,
     ) -> None:  # fmt: skip
-        # pairs: every entry i against the later entries of its slot (each segment pair
-        # once, in the first cell the two share; the q_* arguments are unused). Else the n
-        # query segments q_* (cells q_lo..q_hi, radius q_radius) against the entries of the
-        # cells they cover, skipping UAV exclude.
-        fl = ti.static(_Fleet(entries, slots, lo, uav, t0, t1, p0, p1, radius, active, buffer, tol))
-        out = ti.static(_Found(out_seg, out_t, counter, cap))
-        if ti.static(pairs):
-            for i in range(n):
-                s = entries[i, 0]
-                us = uav[s]
-                if active[us] != 0:
-                    tb = entries[i, 1]
-                    cx = entries[i, 2]
-                    cy = entries[i, 3]
-                    end = slots[slot_f(tb, cx, cy, mask) + 1]
-                    first = ti.Vector([lo[s, 0], lo[s, 1], lo[s, 2]])
-                    p0s = ti.Vector([p0[s, 0], p0[s, 1], p0[s, 2]])
-                    p1s = ti.Vector([p1[s, 0], p1[s, 1], p1[s, 2]])
-                    for j in range(i + 1, end):
-                        candidate_f(fl, j, tb, cx, cy, first, us, s, radius[us], t0[s], t1[s],
-                                    p0s, p1s, out)  # fmt: skip
-        else:
-            for q in range(n):
-                first = ti.Vector([q_lo[q, 0], q_lo[q, 1], q_lo[q, 2]])
-                p0q = ti.Vector([q_p0[q, 0], q_p0[q, 1], q_p0[q, 2]])
-                p1q = ti.Vector([q_p1[q, 0], q_p1[q, 1], q_p1[q, 2]])
-                for tb in range(q_lo[q, 0], q_hi[q, 0] + 1):
-                    for cx in range(q_lo[q, 1], q_hi[q, 1] + 1):
-                        for cy in range(q_lo[q, 2], q_hi[q, 2] + 1):
+        # pairs: each of the n entries' segment against the later entries of its slot, each
+        # segment pair once, in the first cell the two share (q_* are the indexed segments
+        # themselves, q_hi and q_radius unused). Else the n query segments q_* (cells
+        # q_lo..q_hi, radius q_radius) against the entries of the cells they cover,
+        # skipping UAV exclude.
+        for i in range(n):
+            me = i  # the tested segment's row in q_*: entry i's (pairs) or query segment i
+            skip_uav = exclude
+            live = 1
+            if ti.static(pairs):
+                me = entries[i, 0]
+                skip_uav = uav[me]
+                live = active[skip_uav]
+            if live != 0:
+                lo0, lo1, lo2, hi0, hi1, hi2 = 0, 0, 0, 0, 0, 0  # the cells it is tested in
+                if ti.static(pairs):
+                    lo0, lo1, lo2 = entries[i, 1], entries[i, 2], entries[i, 3]
+                    hi0, hi1, hi2 = lo0, lo1, lo2
+                else:
+                    lo0, lo1, lo2 = q_lo[i, 0], q_lo[i, 1], q_lo[i, 2]
+                    hi0, hi1, hi2 = q_hi[i, 0], q_hi[i, 1], q_hi[i, 2]
+                p0s = ti.Vector([q_p0[me, 0], q_p0[me, 1], q_p0[me, 2]])
+                p1s = ti.Vector([q_p1[me, 0], q_p1[me, 1], q_p1[me, 2]])
+                for tb in range(lo0, hi0 + 1):
+                    for cx in range(lo1, hi1 + 1):
+                        for cy in range(lo2, hi2 + 1):
                             h = slot_f(tb, cx, cy, mask)
-                            for j in range(slots[h], slots[h + 1]):
-                                candidate_f(fl, j, tb, cx, cy, first, exclude, q, q_radius,
-                                            q_t0[q], q_t1[q], p0q, p1q, out)  # fmt: skip
+                            j0 = slots[h]
+                            if ti.static(pairs):
+                                j0 = i + 1  # each pair once: only the later entries
+                            for j in range(j0, slots[h + 1]):
+                                u = entries[j, 0]
+                                uu = uav[u]
+                                # the same cell (not a hash collision), another active UAV,
+                                # and the first cell the two share
+                                if (
+                                    entries[j, 1] == tb
+                                    and entries[j, 2] == cx
+                                    and entries[j, 3] == cy
+                                    and uu != skip_uav
+                                    and active[uu] != 0
+                                    and ti.max(q_lo[me, 0], lo[u, 0]) == tb
+                                    and ti.max(q_lo[me, 1], lo[u, 1]) == cx
+                                    and ti.max(q_lo[me, 2], lo[u, 2]) == cy
+                                ):
+                                    r_me = q_radius
+                                    if ti.static(pairs):
+                                        r_me = radius[skip_uav]
+                                    rt = r_me + radius[uu] + buffer - tol
+                                    p0u = ti.Vector([p0[u, 0], p0[u, 1], p0[u, 2]])
+                                    p1u = ti.Vector([p1[u, 0], p1[u, 1], p1[u, 2]])
+                                    res = cpa_f(q_t0[me], q_t1[me], p0s, p1s, t0[u], t1[u], p0u,
+                                                p1u, rt)  # fmt: skip
+                                    if res[0] != 0.0:
+                                        k = ti.atomic_add(counter[0], 1)
+                                        if k < cap:
+                                            out_seg[k, 0] = me
+                                            out_seg[k, 1] = u
+                                            out_t[k] = res[1]
 
     return _Kernels(
         cells=compile_kernel(cells, "kernel"),
