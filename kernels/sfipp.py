@@ -24,8 +24,8 @@ either way; :meth:`CompiledSearch.plan` picks one per call:
   one stands for the reference's four remembered ones. Per state: ``mark[k] = (pushed,
   expanded)`` generation stamps and ``label[k] = (best pushed arrival, last expanded
   arrival)``.
-- **Traffic**: the queries are :func:`~dtapp.kernels.traffic_queries.query_funcs`' (bit-identical
-  to the reference's ``ReferenceTraffic``), on the index's arrays passed to the kernel. Each try
+- **Traffic**: the queries are :mod:`dtapp.kernels.traffic_queries`' (bit-identical to the
+  reference's ``ReferenceTraffic``), on the index's arrays passed to the kernel. Each try
   of a move (the earliest departure, then the ground take-off candidates from ``exits``)
   counts the UAVs its transition meets with a fresh ``mark`` stamp, and the handover wait at
   the goal counts with the *same* stamp, so that the union is counted; a try that conflicts
@@ -76,12 +76,12 @@ Exactness: durations come from the caller (the validator's formula), the heurist
 (:mod:`dtapp.kernels.runtime`); Taichi's ``and`` does not short-circuit, so bounds checks
 are nested ``if``s. One known limit is the index's: a ``free_departure`` query that meets
 more than ``WINDOWS`` (1024) move windows answers "no free departure" where the reference
-would find one (:mod:`dtapp.kernels.traffic`).
+would find one (:mod:`dtapp.kernels.traffic_queries`).
 
 Compile time: with every query inlined, Taichi's own IR optimisations make the traffic kernel
-take about 90 s to compile; it is compiled without them (see
-:func:`~dtapp.kernels.sfipp_kernel.light_optimization`),
-in about 4 s, and loads from the offline cache in about 1.5 s (the no-traffic kernel: 0.3 s).
+take about 90 s to compile; it is compiled without them
+(:func:`~dtapp.kernels.sfipp_kernel.light_optimization`), in about 4 s, and loads from the
+offline cache in about 1.5 s (the no-traffic kernel: 0.3 s).
 """
 
 import math

@@ -253,7 +253,8 @@ class TrafficIndex:
         )
 
     def arrays(self) -> tuple[Any, ...]:
-        """The arrays a search kernel takes, in the order :func:`traffic_funcs` expects."""
+        """The arrays a search kernel takes, in the order of
+        :class:`~dtapp.kernels.traffic_queries.Query`."""
         return (self.seg_f, self.seg_i, self.ent, self.head, self.radius, self.mark)
 
     def params(self) -> tuple[float, float, int, float]:
