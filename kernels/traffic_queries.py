@@ -89,12 +89,18 @@ class Visitor(NamedTuple):
 
 class _Count(NamedTuple):
     here: Any
-    there: Any
     vel: Any
     g: Any
     hover: Any
     x: Any
     d: Any
+    stamp: Any
+    met: Any
+
+
+class _Hover(NamedTuple):
+    here: Any
+    g: Any
     wait: Any
     stamp: Any
     met: Any
@@ -406,14 +412,14 @@ def query_funcs() -> QueryFuncs:
     ) -> Any:
         met = 0
         vel = ti.Vector([(h2[0] - h[0]) / d, (h2[1] - h[1]) / d, (h2[2] - h[2]) / d])
-        st = ti.static(_Count(h, h2, vel, g, hover, x, d, 0.0, stamp, met))
+        st = ti.static(_Count(h, vel, g, hover, x, d, stamp, met))
         box_walk_f(q, ti.select(hover != 0, g, x), x + d, ti.min(h, h2), ti.max(h, h2), moving, st)
         return met
 
     def hover_count(q: Template, p: Any, t: float, wait: float, stamp: int) -> Any:
         met = 0
         if wait > 0.0:
-            st = ti.static(_Count(p, p, p, t, 0, t, 0.0, wait, stamp, met))
+            st = ti.static(_Hover(p, t, wait, stamp, met))
             box_walk_f(q, t, t + wait, p, p, hovering, st)
         return met
 
