@@ -1,7 +1,8 @@
 """What the search asks about soft obstacles, as Taichi functions (the paper's Sec. 4.1).
 
 The specification is the NumPy reference's
-(:class:`dtapp.search.reference_traffic.ReferenceTraffic`, over :mod:`dtapp.kernels.occupancy`): each query here answers bit for bit what it answers. The
+(:class:`dtapp.search.reference_traffic.ReferenceTraffic`, over :mod:`dtapp.kernels.occupancy`):
+each query here answers bit for bit what it answers. The
 index (:class:`dtapp.kernels.traffic.TrafficIndex`) lists every segment in the hash-grid
 cells (time bucket x horizontal cell) its box covers; a query visits every entry of the
 cells its own box and time span cover (a superset of the reference's candidates), each
