@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from dtapp.formats.tolerances import SEPARATION_TOL
 from dtapp.kernels.distance_field import FieldBuilder
@@ -231,8 +232,6 @@ def handover_clashes(
         return []
     point = fleet.delivery[eligible].astype(np.float64) * vs
     reach = 2.0 * float(fleet.radius[eligible].max()) + scenario.safety_buffer
-    from scipy.spatial import cKDTree  # imported here: it costs a third of a second
-
     candidates = cKDTree(point).query_pairs(reach, output_type="ndarray")
     flights = _Flights(scenario, free, corner_cutting, landmarks)
     delivery_m = fleet.delivery.astype(np.float64) * vs
