@@ -45,6 +45,8 @@ class Progress(Protocol):
 
 
 class Silent:
+    """The progress of a run nobody watches."""
+
     def initial(self, planned: int, total: int) -> None:
         pass
 
