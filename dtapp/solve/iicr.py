@@ -56,14 +56,7 @@ def solve_iicr(
     improvement: Improvement | None = None
     interrupted = False
     try:
-        for k, row in enumerate(order):
-            if row in run.rejected:  # a handover clash, settled before planning
-                pass
-            elif run.elapsed() >= config.time_limit:
-                run.rejected[row] = "not planned within the time limit"
-            else:
-                run.plan_one(row)
-            progress.initial(k + 1, len(order))
+        run.plan_in_order(progress)
         pairs = all_pairs(run)
         initial = len(pairs)
         best = (len(pairs), dict(run.paths))

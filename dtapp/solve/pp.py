@@ -22,19 +22,9 @@ def solve_pp(
     parts = parts or default_parts()
     progress = progress or Silent()
     run = start_run(scenario, config, parts)
-    order = run.order
     interrupted = False
     try:
-        for k, row in enumerate(order):
-            if row in run.rejected:  # a handover clash, settled before planning
-                pass
-            elif run.elapsed() >= config.time_limit:
-                run.rejected[row] = "not planned within the time limit"
-            elif run.plan_one(row) is not None and run.conflicts[row] > 0:
-                run.soft.remove(row)
-                del run.paths[row]
-                run.rejected[row] = "no conflict-free path meets its deadline and endurance"
-            progress.initial(k + 1, len(order))
+        run.plan_in_order(progress, hard=True)
     except KeyboardInterrupt:
         interrupted = True
     return build_solution(run, dict(run.paths), 0, [], interrupted)

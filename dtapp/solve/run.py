@@ -111,6 +111,21 @@ class Run:
                 return None
         return self._keep(row, result, result.reason)
 
+    def plan_in_order(self, progress: Progress, hard: bool = False) -> None:
+        """The initial plan: every UAV in :attr:`order`, each against the paths before it (a
+        handover clash settled before planning, a UAV past the time limit rejected). With
+        ``hard`` (PP) a UAV whose best path still has a conflict is rejected."""
+        for k, row in enumerate(self.order):
+            if row in self.rejected:
+                pass
+            elif self.elapsed() >= self.config.time_limit:
+                self.rejected[row] = "not planned within the time limit"
+            elif self.plan_one(row) is not None and hard and self.conflicts[row] > 0:
+                self.soft.remove(row)
+                del self.paths[row]
+                self.rejected[row] = "no conflict-free path meets its deadline and endurance"
+            progress.initial(k + 1, len(self.order))
+
     def _keep(self, row: int, result: RoundtripResult, stopped_reason: str) -> UavPath | None:
         if result.path is None:
             self.rejected[row] = stopped_reason if result.stopped else result.reason
