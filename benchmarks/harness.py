@@ -176,10 +176,15 @@ def run_experiment(
     scheduler: str | None = None,
     on_row: Listener | None = None,
     on_start: Callable[[int, int], None] | None = None,
+    stop_unsolved: bool = False,
 ) -> list[Row]:
     """Run every task of ``experiment`` not yet in ``out/results.csv``; returns all rows.
 
     :param workers: local runs at once (ignored with a scheduler).
+    :param stop_unsolved: skip a variant's larger fleets (same NFZs and density) once every
+        run of a smaller size has finished and none solved it; a skipped run is recorded as
+        unsolved with status ``skipped`` (local runs only: with a scheduler every run goes
+        out at once).
     :param scheduler: a Dask scheduler address (``tcp://host:8786``): runs go to its workers.
     :param on_row: called with each finished row (progress display).
     :param on_start: called once with (runs to do, runs already done).
@@ -194,7 +199,11 @@ def run_experiment(
     if on_start is not None:
         on_start(len(todo), len(rows))
     where = machine()
-    results = _dask_results(todo, scheduler) if scheduler else _local_results(todo, workers)
+
+    def skip(task: Task) -> str | None:
+        return unsolved_smaller_size(task, rows, experiment.seeds) if stop_unsolved else None
+
+    results = _dask_results(todo, scheduler) if scheduler else _local_results(todo, workers, skip)
     for task, result, host in results:
         row = _row(task, result, host or where)
         rows.append(row)
@@ -204,7 +213,29 @@ def run_experiment(
     return rows
 
 
-def _local_results(todo: list[Task], workers: int) -> Iterator[tuple[Task, Row, str]]:
+def unsolved_smaller_size(task: Task, rows: list[Row], seeds: int) -> str | None:
+    """Why ``task`` need not run: a smaller fleet of its variant (same NFZs and density) whose
+    ``seeds`` runs have all finished unsolved; ``None`` when there is none."""
+    density = "" if task.density is None else f"{task.density:g}"
+    finished: dict[int, list[bool]] = {}
+    for row in rows:
+        if (
+            row["variant"] == task.variant.name
+            and int(row["nfz"]) == task.nfz
+            and str(row["density"]) == density
+            and int(row["agents"]) < task.agents
+        ):
+            finished.setdefault(int(row["agents"]), []).append(row["solved"] == "true")
+    for size in sorted(finished):
+        outcomes = finished[size]
+        if len(outcomes) >= seeds and not any(outcomes):
+            return f"skipped: no run of {size} UAVs solved (--stop-unsolved)"
+    return None
+
+
+def _local_results(
+    todo: list[Task], workers: int, skip: Callable[[Task], str | None] = lambda _: None
+) -> Iterator[tuple[Task, Row, str]]:
     with ThreadPoolExecutor(max_workers=workers) as pool:
         pending: dict[Future[Row], Task] = {}
         queue = list(reversed(todo))
@@ -212,7 +243,13 @@ def _local_results(todo: list[Task], workers: int) -> Iterator[tuple[Task, Row, 
             while queue or pending:
                 while queue and len(pending) < workers:
                     task = queue.pop()
+                    reason = skip(task)
+                    if reason is not None:
+                        yield task, {"status": "skipped", "reason": reason}, ""
+                        continue
                     pending[pool.submit(run_in_subprocess, task_payload(task))] = task
+                if not pending:
+                    continue
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for future in sorted(finished, key=lambda f: pending[f].key):
                     yield pending.pop(future), future.result(), ""

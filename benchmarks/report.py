@@ -89,6 +89,13 @@ def summarize(experiment: Experiment, rows: list[Row], out: Path) -> str:
         "solver said `solved` and the validator agreed.",
         "",
     ]
+    skipped = [r for r in rows if r["status"] == "skipped"]
+    if skipped:
+        lines[-1:-1] = [
+            f"- {len(skipped)} runs were skipped (`--stop-unsolved`): their variant solved no "
+            "run of a smaller fleet with the same NFZs and density. They count as unsolved "
+            "at the time limit."
+        ]
     groups: dict[tuple[int, str], list[Row]] = defaultdict(list)
     for r in rows:
         groups[_group_key(r)].append(r)
@@ -112,7 +119,7 @@ def summarize(experiment: Experiment, rows: list[Row], out: Path) -> str:
                 lines.append(_table_row(experiment, cell, labels[name], name, n, nfz, density))
         lines.append("")
         _plot(out, experiment, nfz, density, cells, labels, order)
-    failures = [r for r in rows if r["reason"]]
+    failures = [r for r in rows if r["reason"] and r["status"] != "skipped"]
     if failures:
         lines += ["## Runs with a reason recorded", ""]
         lines += [

@@ -115,6 +115,27 @@ def test_a_crash_and_a_time_out_are_recorded_as_unsolved(
     assert "killed after" in summary and "| 0 | 0.05 ± 0.00 |" in summary
 
 
+def test_stop_unsolved_skips_the_larger_fleets_of_a_variant_that_solved_nothing(
+    tmp_path: Path,
+) -> None:
+    text = TINY.replace("agents = [10]", "agents = [10, 12, 14]")
+    text = text.replace('variants = ["dtapp-iicr", "pp"]', 'variants = ["broken", "dtapp-iicr"]')
+    text += '\n[define.broken]\nplanner = "no-such-planner"\n'
+    experiment = parse(text, "tiny.toml").narrowed(seeds=1)
+    rows = run_experiment(experiment, tmp_path / "out", stop_unsolved=True)
+    status = {(r["variant"], int(r["agents"])): r["status"] for r in rows}
+    assert status[("broken", 10)] == "crashed"
+    assert status[("broken", 12)] == status[("broken", 14)] == "skipped"
+    assert all(status[("dtapp-iicr", n)] == "solved" for n in (10, 12, 14))
+    skipped = [r for r in rows if r["status"] == "skipped"]
+    assert all("no run of 10 UAVs solved" in r["reason"] for r in skipped)
+    summary = summarize(experiment, read_results(tmp_path / "out" / "results.csv"), tmp_path)
+    assert "2 runs were skipped" in summary
+    # without the option every run is made
+    rows = run_experiment(experiment, tmp_path / "all")
+    assert sum(r["status"] == "crashed" for r in rows) == 3
+
+
 def test_builtin_experiments_load_with_the_papers_figures() -> None:
     names = builtin_names()
     assert {"exp1", "exp2", "exp3", "exp4", "paper-faithful", "pruning"} <= set(names)

@@ -40,6 +40,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 scheduler=args.scheduler,
                 on_row=progress.finished,
                 on_start=progress.start,
+                stop_unsolved=args.stop_unsolved,
             )
         except ConnectionError as err:
             print(f"dtapp bench: error: {err}", file=sys.stderr)

@@ -187,6 +187,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers", type=argtypes.positive_int, default=1, help="local runs at once"
     )
     bench.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786)")
+    bench.add_argument(
+        "--stop-unsolved",
+        action="store_true",
+        help="skip a variant's larger fleets once it solved no run of a smaller one "
+        "(recorded as unsolved, status skipped)",
+    )
     bench.add_argument("--out", required=True, help="output folder")
     bench.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
