@@ -93,6 +93,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dtapp.kernels import sfipp_layout as layout
+from dtapp.kernels.sfipp_constraints import EMPTY_TABLE, ConstraintTable, build_table
 from dtapp.kernels.sfipp_kernel import light_optimization, search_kernels
 from dtapp.kernels.sfipp_labels import BUCKETS, CLOSED_LABELS, SLOT_COLS
 from dtapp.kernels.sfipp_layout import MAX_LANDMARKS
@@ -131,6 +132,7 @@ _MIN_CAPACITY = 1 << 14
 _MAX_INITIAL_CAPACITY = 1 << 20
 _NO_LANDMARKS = np.zeros((1, 1), np.float64)
 _NO_BLOCKS = np.zeros((1, 2), np.float64)
+_NO_CELLS = np.zeros((0, 3), np.int64)
 
 
 @dataclass(frozen=True, eq=False)
@@ -296,6 +298,8 @@ class CompiledSearch:
         goal_landmarks: NDArray[np.float64] | None = None,
         landmark_margin: float = 0.0,
         goal_blocks: NDArray[np.float64] | None = None,
+        presence: list[tuple[int, float, float]] | None = None,
+        moves: list[tuple[int, int, float, float]] | None = None,
     ) -> SearchOutcome:
         """One leg, from ``start`` at ``depart`` to the first arrival at ``goal``.
 
@@ -325,6 +329,10 @@ class CompiledSearch:
         :param goal_blocks: ``(m, 2)`` sorted disjoint open intervals of arrival times at
             which no conflict-free arrival is possible (:mod:`dtapp.search.goal_windows`); states
             without conflicts are ordered no earlier than the first instant outside them.
+        :param presence: hard constraints ``(flat voxel, t1, t2)``: not at the voxel's centre
+            during ``(t1, t2)`` (:mod:`dtapp.kernels.sfipp_constraints`).
+        :param moves: hard constraints ``(flat voxel, j, t1, t2)``: no departure from the
+            voxel by move ``OFFSETS[j]`` during ``[t1, t2)``.
         """
         start_f, goal_f = self._flat(start), self._flat(goal)
         ex_flat = list(dict.fromkeys(self._flat(c) for c in exempt))
@@ -357,6 +365,14 @@ class CompiledSearch:
         floats[layout.F_CA] = _OCTILE_A
         floats[layout.F_CB] = _OCTILE_B
         floats[layout.F_DUR : layout.F_DUR + 26] = durations
+        floats[layout.F_GOAL_WAIT] = goal_wait
+        table = EMPTY_TABLE
+        if presence or moves:
+            table = self.constraint_table(presence or [], moves or [], ex_flat)
+        ints[layout.I_NDIR] = table.n_dir
+        ints[layout.I_MCLO] = table.mc_lo
+        ints[layout.I_NMC] = table.n_mc
+        ints[layout.I_NCROWS] = table.rows
         lm = _NO_LANDMARKS
         if landmarks is not None and len(landmarks):
             lm = np.ascontiguousarray(landmarks, np.float64)
@@ -378,7 +394,6 @@ class CompiledSearch:
             ints[layout.I_SELF] = self_row
             ints[layout.I_NMARK] = len(traffic.mark)
             floats[layout.F_HORIZON] = max_traffic_wait
-            floats[layout.F_GOAL_WAIT] = goal_wait
             floats[layout.F_RADIUS] = radius
             floats[layout.F_PR : layout.F_PR + 5] = (
                 cell,
@@ -388,15 +403,25 @@ class CompiledSearch:
                 traffic.safety_buffer,
             )
         with self._lock:
-            self._ensure_extra(len(ex_flat))
+            self._ensure_extra(len(ex_flat) + table.rows)
             k = self._n_intervals
             ints[layout.I_BASE] = k
-            if start_f in ex_flat:
+            ints[layout.I_BCONS] = k + len(ex_flat)
+            rows = table.override(start_f)
+            if rows is not None:
+                state = _start_row(table, rows, depart, on_ground)
+                if state is None:  # airborne inside a forbidden presence window
+                    return SearchOutcome(
+                        "unreachable", np.zeros((0, 3), np.int64), np.zeros(0), 0, 0
+                    )
+                ints[layout.I_START_STATE] = k + len(ex_flat) + state
+            elif start_f in ex_flat:
                 ints[layout.I_START_STATE] = k + ex_flat.index(start_f)
             elif self._offsets[start_f + 1] > self._offsets[start_f]:
                 ints[layout.I_START_STATE] = self._offsets[start_f]  # interval 0, as the reference
             else:
                 ints[layout.I_START_STATE] = k + self._extra - 1
+            self._cons = table.table
             if not busy:
                 return self._search(ints, floats, lm, on_ground)
             assert traffic is not None
@@ -405,6 +430,23 @@ class CompiledSearch:
                 blocks = np.ascontiguousarray(goal_blocks, np.float64).reshape(-1, 2)
                 ints[layout.I_NBLK] = len(blocks)
             return self._search(ints, floats, lm, on_ground, traffic, blocks)
+
+    def constraint_table(
+        self,
+        presence: list[tuple[int, float, float]],
+        moves: list[tuple[int, int, float, float]],
+        exempt: list[int],
+    ) -> ConstraintTable:
+        """The constraint table of one search (its voxels' safe intervals as the search
+        sees them: ``[0, inf)`` at the exempt voxels)."""
+
+        def intervals(f: int) -> list[tuple[float, float]]:
+            if f in exempt:
+                return [(0.0, math.inf)]
+            lo, hi = int(self._offsets[f]), int(self._offsets[f + 1])
+            return list(zip(self._starts[lo:hi].tolist(), self._ends[lo:hi].tolist(), strict=True))
+
+        return build_table(presence, moves, intervals)
 
     def _search(
         self,
@@ -428,7 +470,7 @@ class CompiledSearch:
                 kernels.search(
                     self._free, self._offsets, self._starts, self._ends, lm, ints, floats,
                     self._mark, self._label, self._node_i, self._node_f, self._heap_i,
-                    self._heap_f, self._path,
+                    self._heap_f, self._path, self._cons,
                 )  # fmt: skip
             else:
                 seg_f, seg_i, ent, head, radius, mark = traffic.arrays()
@@ -441,7 +483,7 @@ class CompiledSearch:
                         self._free, self._offsets, self._starts, self._ends, lm, ints, floats,
                         self._mark, self._tslot, self._node_i, self._node_f, self._heap_i,
                         self._heap_f, self._path, seg_f, seg_i, ent, head, radius, mark, blocks,
-                        self._win, self._exits,
+                        self._win, self._exits, self._cons,
                     )  # fmt: skip
             status = int(ints[layout.I_OUT + layout.O_STATUS])
             if status == layout.FULL_NODES:
@@ -493,3 +535,18 @@ class CompiledSearch:
         cells = np.stack(np.unravel_index(row_flat, self.shape), axis=1).astype(np.int64)
         conflicts = int(out[layout.O_CONFLICTS])
         return SearchOutcome("found", cells, row_time, expanded, generated, conflicts)
+
+
+def _start_row(
+    table: ConstraintTable, rows: tuple[int, int], depart: float, on_ground: bool
+) -> int | None:
+    """The start's state among its interval rows: the first on the ground (the take-off
+    instant is checked per move), else the first whose presence holds ``depart``."""
+    lo, hi = rows
+    if on_ground:
+        return lo
+    for r in range(lo, hi):
+        ps, pe = float(table.table[r, 2]), float(table.table[r, 3])
+        if ps <= depart <= pe:
+            return r
+    return None

@@ -34,6 +34,7 @@ from dtapp.kernels.runtime import (
     compile_kernel,
     taichi,
 )
+from dtapp.kernels.sfipp_constraints import constraint_funcs
 from dtapp.kernels.sfipp_labels import BUCKETS, S_OPEN_G, S_OPEN_U, label_funcs
 from dtapp.kernels.sfipp_layout import (
     BUDGET,
@@ -59,6 +60,7 @@ from dtapp.kernels.sfipp_layout import (
     FULL_NODES,
     FULL_SLOTS,
     I_BASE,
+    I_BCONS,
     I_CAP,
     I_EXEMPT,
     I_GEN,
@@ -66,10 +68,14 @@ from dtapp.kernels.sfipp_layout import (
     I_HCAP,
     I_HEUR,
     I_MAXEXP,
+    I_MCLO,
     I_NBLK,
+    I_NCROWS,
+    I_NDIR,
     I_NEX,
     I_NLM,
     I_NMARK,
+    I_NMC,
     I_NX,
     I_NY,
     I_NZ,
@@ -95,6 +101,9 @@ from dtapp.kernels.sfipp_moves import Leg, move_funcs
 from dtapp.kernels.sfipp_queue import C_MAX, queue_funcs
 from dtapp.kernels.traffic_queries import Query, query_funcs
 
+CONSTRAINT_ROUNDS = 64
+"""Passes of the move and take-off constraints over a departure (each moves it on)."""
+
 
 class Traffic(NamedTuple):
     """The soft obstacles of one search, inside the kernel."""
@@ -109,7 +118,7 @@ class Traffic(NamedTuple):
 class SearchKernels:
     search: Any
     """``search(free, offsets, starts, ends, lm, ints, floats, mark, label, node_i, node_f,
-    heap_i, heap_f, path)``."""
+    heap_i, heap_f, path, cons)``."""
     search_traffic: Any
     """``search_traffic(...the same, with the label slots for label..., seg_f, seg_i, ent,
     head, radius, tmark, blocks, win, exo)``."""
@@ -122,14 +131,36 @@ def search_kernels() -> SearchKernels:
     mf = move_funcs()
     qf = queue_funcs()
     lf = label_funcs()
+    cf_ = constraint_funcs()
     heur_f = mf.heuristic
     push_f = qf.push
     key_f = qf.order
 
+    def constrained_departure(
+        cons: F64_2, mc_lo: int, n_mc: int, cf: int, j: int, x: float, ground_rows: Any
+    ) -> Any:
+        # the first departure at or after x that no move constraint of (cf, j) forbids and,
+        # from the ground at a constrained voxel, inside an allowed presence interval
+        y = x
+        moved = 1
+        rounds = 0
+        while moved != 0 and rounds < CONSTRAINT_ROUNDS:
+            moved = 0
+            y2 = cf_.move_free(cons, mc_lo, n_mc, cf, j, y)
+            if ground_rows[0] >= 0:
+                y2 = cf_.ground_free(cons, ground_rows[0], ground_rows[1], y2)
+            if y2 != y:
+                moved = 1
+                y = y2
+            rounds += 1
+        return y
+
+    constrained = compile_kernel(constrained_departure, "func")
+
     def search_body(
         free: U8_1, offsets: I64_1, starts: F64_1, ends: F64_1, lm: F64_2, ints: I64_1,
         floats: F64_1, mark: I32_2, label: F64_2, node_i: I32_2, node_f: F64_2, heap_i: I32_2,
-        heap_f: F64_2, path: I32_1, traffic: Template, tr: Template,
+        heap_f: F64_2, path: I32_1, cons: F64_2, traffic: Template, tr: Template,
     ) -> None:  # fmt: skip
         # label: per state (no traffic), else the rows of the label slots
         nx = ti.cast(ints[I_NX], ti.i32)
@@ -158,6 +189,14 @@ def search_kernels() -> SearchKernels:
         ca = floats[F_CA]
         cb = floats[F_CB]
         weight = floats[F_WEIGHT]
+        # the hard constraints (dtapp.kernels.sfipp_constraints); the goal's hold is the
+        # handover, which must stay clear of them too
+        n_dir = ti.cast(ints[I_NDIR], ti.i32)
+        mc_lo = ti.cast(ints[I_MCLO], ti.i32)
+        n_mc = ti.cast(ints[I_NMC], ti.i32)
+        base_cons = ti.cast(ints[I_BCONS], ti.i32)
+        n_crows = ti.cast(ints[I_NCROWS], ti.i32)
+        goal_hold = floats[F_GOAL_WAIT]
         nyz = ny * nz
         gx = goal_f // nyz
         gy = (goal_f // nz) % ny
@@ -255,6 +294,16 @@ def search_kernels() -> SearchKernels:
             moves = mv[0]
             hover = 1  # airborne at the node (not waiting on the ground)
             n_ground = 0
+            # presence constraints: the node's state ends its presence at pe_cur; from the
+            # ground, the take-off instant must lie in an allowed presence interval of cf
+            st_n = node_i[n, 1]
+            pe_cur = ti.math.inf
+            if st_n >= base_cons and st_n < base_cons + n_crows:
+                pe_cur = cons[st_n - base_cons, 3]
+            ground_rows = ti.Vector([-1, -1])
+            if takeoff == -ti.math.inf:
+                pe_cur = ti.math.inf
+                ground_rows = cf_.override(cons, n_dir, cf)
             if ti.static(traffic):  # noqa: SIM102 (static branch)
                 if takeoff == -ti.math.inf:
                     hover = 0
@@ -292,12 +341,25 @@ def search_kernels() -> SearchKernels:
                 if ex < 0:
                     lo = ti.cast(offsets[tf], ti.i32)
                     hi = ti.cast(offsets[tf + 1], ti.i32)
+                ov = cf_.override(cons, n_dir, tf)
+                if ov[0] >= 0:
+                    lo = ov[0]
+                    hi = ov[1]
+                hold = ti.select(is_goal, goal_hold, 0.0)
                 hn = heur_f(leg, tx, ty, tz)
                 for k in range(lo, hi):
                     s = 0.0
                     e_end = ti.math.inf
+                    ps = -ti.math.inf
+                    pe = ti.math.inf
                     state = base_ex + ex
-                    if ex < 0:
+                    if ov[0] >= 0:
+                        s = cons[k, 0]
+                        e_end = cons[k, 1]
+                        ps = cons[k, 2]
+                        pe = cons[k, 3]
+                        state = base_cons + k
+                    elif ex < 0:
                         s = starts[k]
                         e_end = ends[k]
                         state = k
@@ -306,8 +368,16 @@ def search_kernels() -> SearchKernels:
                     while mid < s:  # rounding: depart one ulp later
                         td = mf.next_up(td)
                         mid = 0.5 * (td + (td + d))
+                    if td + d < ps:  # arrive within the presence interval
+                        td = ps - d
+                        while td + d < ps:
+                            td = mf.next_up(td)
+                    td = constrained(cons, mc_lo, n_mc, cf, j, td, ground_rows)
+                    mid = 0.5 * (td + (td + d))
                     if mid > i_end:
                         continue  # cannot leave v before its interval closes
+                    if td > pe_cur or td + d + hold > pe:
+                        continue  # a presence constraint at v or v' forbids it
                     if not is_goal and e_end < td + d + 0.5 * d_min:
                         continue  # no time to leave v' again before it closes
                     x_max = td
@@ -315,6 +385,7 @@ def search_kernels() -> SearchKernels:
                         x_max = ti.min(i_end - 0.5 * d, td + horizon)
                         if not is_goal:
                             x_max = ti.min(x_max, e_end - d - 0.5 * d_min)
+                        x_max = ti.min(x_max, ti.min(pe_cur, pe - d - hold))
                     # tries: the earliest departure, then the ground take-off candidates
                     # in (td, x_max]; each that conflicts also at its first free departure
                     for t in range(n_ground + 1):
@@ -322,7 +393,8 @@ def search_kernels() -> SearchKernels:
                         skip = 0
                         if ti.static(traffic):
                             if t > 0:
-                                xt = tr.q.exo[t - 1]
+                                xt = constrained(cons, mc_lo, n_mc, cf, j, tr.q.exo[t - 1],
+                                                 ground_rows)  # fmt: skip
                             if t > 0 and not (td < xt and xt <= x_max):
                                 continue
                             # an earliest arrival already dominated at this node's conflicts
@@ -368,9 +440,15 @@ def search_kernels() -> SearchKernels:
                                         tr.q, here, there, g, hover, xt, d, x_max,
                                         ti.select(is_goal and ph == 1, goal_wait, 0.0), ph - 1,
                                     )  # fmt: skip
-                                    if not (xp <= x_max and 0.5 * (xp + (xp + d)) <= i_end):
+                                    xc = constrained(cons, mc_lo, n_mc, cf, j, xp, ground_rows)
+                                    if not (xc <= x_max and 0.5 * (xc + (xc + d)) <= i_end):
                                         continue
                                     stamp = lf.next_stamp(tr.q.mark, stamp, n_mark)
+                                    if xc != xp:  # pushed on by a constraint: count it again
+                                        xp = xc
+                                        cnt = fn.transition_count(
+                                            tr.q, here, there, g, hover, xp, d, stamp
+                                        )
                             # push the node departing at xp with cnt newly met UAVs
                             g2 = xp + d
                             t0 = takeoff
@@ -459,13 +537,13 @@ def search_kernels() -> SearchKernels:
     def search(
         free: U8_1, offsets: I64_1, starts: F64_1, ends: F64_1, lm: F64_2, ints: I64_1,
         floats: F64_1, mark: I32_2, label: F64_2, node_i: I32_2, node_f: F64_2, heap_i: I32_2,
-        heap_f: F64_2, path: I32_1,
+        heap_f: F64_2, path: I32_1, cons: F64_2,
     ) -> None:  # fmt: skip
         ti.loop_config(serialize=True)
         for _ in range(1):
             body_f(
                 free, offsets, starts, ends, lm, ints, floats, mark, label, node_i, node_f,
-                heap_i, heap_f, path, False, ti.static(Traffic(None, None)),
+                heap_i, heap_f, path, cons, False, ti.static(Traffic(None, None)),
             )  # fmt: skip
 
     def search_traffic(
@@ -473,6 +551,7 @@ def search_kernels() -> SearchKernels:
         floats: F64_1, mark: I32_2, tslot: F64_2, node_i: I32_2, node_f: F64_2,
         heap_i: I32_2, heap_f: F64_2, path: I32_1, seg_f: F64_2, seg_i: I32_2, ent: I32_2,
         head: I32_1, radius: F64_1, tmark: I32_1, blocks: F64_2, win: F64_2, exo: F64_1,
+        cons: F64_2,
     ) -> None:  # fmt: skip
         ti.loop_config(serialize=True)
         for _ in range(1):
@@ -483,7 +562,7 @@ def search_kernels() -> SearchKernels:
             q = ti.static(Query(seg_f, seg_i, ent, head, radius, tmark, win, exo, pr, me_row, me_r))
             body_f(
                 free, offsets, starts, ends, lm, ints, floats, mark, tslot, node_i, node_f,
-                heap_i, heap_f, path, True, ti.static(Traffic(q, blocks)),
+                heap_i, heap_f, path, cons, True, ti.static(Traffic(q, blocks)),
             )  # fmt: skip
 
     return SearchKernels(

@@ -13,9 +13,11 @@ MAX_LANDMARKS = 8
 (
     I_NX, I_NY, I_NZ, I_NEX, I_BASE, I_START, I_START_STATE, I_GOAL, I_POLICY,
     I_HEUR, I_GEN, I_CAP, I_HCAP, I_MAXEXP, I_ON_GROUND, I_SELF, I_STAMP, I_NMARK,
-    I_SCAP, I_NLM, I_NBLK,
-) = range(21)  # fmt: skip
-I_OUT = 21
+    I_SCAP, I_NLM, I_NBLK, I_NDIR, I_MCLO, I_NMC, I_BCONS, I_NCROWS,
+) = range(26)  # fmt: skip
+"""``I_NDIR .. I_NCROWS``: the constraint table (:mod:`dtapp.kernels.sfipp_constraints`): its
+directory rows, first move row, move rows, the state of row 0 and the row count."""
+I_OUT = 26
 """Results: status, expanded, generated, path length, pruned by deadline/endurance,
 conflicts of the path, last stamp used (offsets ``O_*``)."""
 O_STATUS, O_EXPANDED, O_GENERATED, O_PATHLEN, O_DEADLINE, O_ENDURANCE = range(6)

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dtapp.kernels.sfi import SafeIntervals
+from dtapp.search.constraints import LegConstraints
 from dtapp.search.pruning import PruningTable
 
 if TYPE_CHECKING:
@@ -69,6 +70,8 @@ class LegRequest:
     """:func:`dtapp.search.goal_windows.goal_blocks` of this request against the soft obstacles it
     is planned with, when the caller has them already (they do not depend on ``depart``);
     ``None``: the planner computes them."""
+    constraints: LegConstraints | None = field(default=None, compare=False)
+    """Hard constraints on this UAV's own actions (batch CBS/ECBS's branching)."""
 
 
 @dataclass(frozen=True)

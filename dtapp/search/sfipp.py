@@ -179,6 +179,7 @@ def plan_leg_kernel(
     """
     index = traffic_index(soft) if isinstance(soft, SoftObstacles) else soft
     table = options.landmarks
+    cons = request.constraints
     blocks = request.goal_blocks if options.blocked_arrivals else _NO_BLOCKS
     if blocks is None and index is not None and index.n_seg > index.n_dead:
         blocks = goal_blocks(index, space.voxel_size, request, self_row)
@@ -208,6 +209,8 @@ def plan_leg_kernel(
         goal_landmarks=None if table is None else table.goal_distances(request.start, request.goal),
         landmark_margin=0.0 if table is None else table.margin,
         goal_blocks=blocks,
+        presence=None if cons is None else cons.presence_rows(space.shape),
+        moves=None if cons is None else cons.move_rows(space.shape),
     )
     return LegResult(
         outcome.status,

@@ -35,7 +35,7 @@ the law where the paper's pseudo-code is loose:
   (exact closest approach, :mod:`dtapp.kernels.occupancy`); reaching the goal of an
   outbound leg adds those met during the handover wait. A hover is never split into
   several transitions, so ``c`` does not depend on how waits are written as rows.
-- **Order**: OPEN pops the lowest ``(c, behind, f, at_f, rank, seq)`` (:func:`_entry`) —
+- **Order**: OPEN pops the lowest ``(c, behind, f, at_f, rank, seq)`` (:func:`order_entry`) —
   fewest conflicts first, as in the paper, then ``behind``, then ``f = g + w h`` rounded
   down to a multiple of :data:`ORDER_QUANTUM` seconds, then ``at_f``, then ``rank = -g``
   (deeper nodes on ties), then insertion order (deterministic). The rounding makes
@@ -96,7 +96,7 @@ import numpy as np
 from dtapp.kernels.occupancy import (
     SoftObstacles,
 )
-from dtapp.kernels.sfipp import ORDER_QUANTUM, RAISED, RAISED_H
+from dtapp.kernels.sfipp import RAISED, RAISED_H
 from dtapp.kernels.traffic import EXITS, TrafficIndex, late_entry_reach
 from dtapp.search.goal_windows import first_clear
 from dtapp.search.legs import (
@@ -109,6 +109,8 @@ from dtapp.search.legs import (
     move_duration,
 )
 from dtapp.search.pruning import OFFSETS, sector_index
+from dtapp.search.reference_constraints import ReferenceConstraints
+from dtapp.search.reference_order import departure_at, moves_to, order_entry, order_key, step
 from dtapp.search.reference_path import backtrack
 from dtapp.search.reference_traffic import ReferenceTraffic
 
@@ -119,14 +121,6 @@ CLOSED_LABELS = 4
 """Expanded arrivals remembered per (state, bucket), round robin."""
 GROUND_CANDIDATES = EXITS
 """Extra take-off times tried from the ground: the first instants traffic leaves the hub."""
-
-_ORDER_SCALE = 1.0 / ORDER_QUANTUM
-
-
-def order_key(f: float) -> float:
-    """``f`` rounded down to a multiple of ``ORDER_QUANTUM`` (exact: a power of two)."""
-    return math.floor(f * _ORDER_SCALE) / _ORDER_SCALE if math.isfinite(f) else f
-
 
 _EMPTY_CELLS = np.zeros((0, 3), np.int64)
 _EMPTY_TIMES = np.zeros(0, np.float64)
@@ -146,19 +140,15 @@ def plan_leg_reference(
     vs, speed = space.voxel_size, request.speed
     durations = move_duration(OFFSETS, vs, speed)
     d_min = vs / speed
-    sfi = space.intervals
     keep, policy = options.pruning.keep, options.pruning.policy
     traffic = ReferenceTraffic(soft, self_row, request.radius, vs)
     blocks = request.goal_blocks if options.blocked_arrivals else np.zeros((0, 2), np.float64)
     if blocks is None:
         blocks = traffic.goal_blocks(request)
 
-    def intervals(c: Cell) -> list[tuple[float, float]]:
-        if c in exempt:
-            return [(0.0, math.inf)]
-        f = (c[0] * ny + c[1]) * nz + c[2]
-        lo, hi = int(sfi.offsets[f]), int(sfi.offsets[f + 1])
-        return list(zip(sfi.starts[lo:hi].tolist(), sfi.ends[lo:hi].tolist(), strict=True))
+    cons = ReferenceConstraints(space, request, exempt)
+    flat, intervals, constrained = cons.flat, cons.intervals, cons.constrained
+    table = cons.table
 
     landmarks = options.landmarks
     goal_landmarks = (
@@ -186,13 +176,26 @@ def plan_leg_reference(
 
     start_cell: Cell = (int(request.start[0]), int(request.start[1]), int(request.start[2]))
     goal_cell: Cell = (int(goal[0]), int(goal[1]), int(goal[2]))
+    start_k = 0
+    if not request.on_ground and table.override(flat(start_cell)) is not None:
+        inside = [
+            k
+            for k, (_, _, ps, pe) in enumerate(intervals(start_cell))
+            if ps <= request.depart <= pe
+        ]
+        if not inside:  # airborne inside a forbidden presence window
+            return LegResult("unreachable", _EMPTY_CELLS, _EMPTY_TIMES, 0, 0)
+        start_k = inside[0]
     takeoff0 = math.nan if request.on_ground else request.depart
     # nodes, column-wise: cell, state, arrival g, conflicts c, take-off t0, departure from the
     # parent, parent, end of the node's safe interval
     cells: list[Cell] = [start_cell]
-    states: list[tuple[Cell, int]] = [(start_cell, 0)]
+    states: list[tuple[Cell, int]] = [(start_cell, start_k)]
     arrival, conflicts, takeoff = [request.depart], [0], [takeoff0]
     departed, parent, interval_end = [request.depart], [-1], [math.inf]
+    presence_end = [
+        math.inf if request.on_ground else intervals(start_cell)[start_k][3]
+    ]  # the node's state's presence end
     horizon = options.max_traffic_wait
     open_best: dict[tuple[tuple[Cell, int], int], tuple[float, float]] = {}
     closed: dict[tuple[tuple[Cell, int], int], list[tuple[float, float]]] = {}
@@ -228,11 +231,15 @@ def plan_leg_reference(
                     f, rank = clear, -(RAISED - (hv * RAISED_H + g))
         return order_key(f), rank
 
-    heap = [_entry(0, False, policy, *key(0, request.depart, h(start_cell), start_cell), seq, 0)]
+    heap = [
+        order_entry(0, False, policy, *key(0, request.depart, h(start_cell), start_cell), seq, 0)
+    ]
     pruned_deadline = pruned_endurance = False
     expanded = 0
 
-    def push(n: int, k: int, e: float, x: float, d: float, met: set[int], nxt: Cell) -> None:
+    def push(
+        n: int, k: int, e: float, x: float, d: float, met: set[int], nxt: Cell, pe: float
+    ) -> None:
         nonlocal seq, pruned_deadline, pruned_endurance
         g2 = x + d
         t0 = takeoff[n] if not math.isnan(takeoff[n]) else x
@@ -263,8 +270,9 @@ def plan_leg_reference(
         departed.append(x)
         parent.append(n)
         interval_end.append(e)
+        presence_end.append(pe)
         seq += 1
-        entry = _entry(c_new, False, policy, *key(c_new, g2, h(nxt), nxt), seq, len(cells) - 1)
+        entry = order_entry(c_new, False, policy, *key(c_new, g2, h(nxt), nxt), seq, len(cells) - 1)
         heapq.heappush(heap, entry)
 
     def needless(n: int, k: int, x: float, d: float, nxt: Cell) -> bool:
@@ -302,6 +310,8 @@ def plan_leg_reference(
     def relax(n: int, js: list[int]) -> None:
         c, g, i_end = cells[n], arrival[n], interval_end[n]
         hover = not math.isnan(takeoff[n])  # airborne at c (not waiting on the ground)
+        pe_cur = presence_end[n] if hover else math.inf
+        ground = None if hover else table.override(flat(c))
         # from the ground, also try taking off as each nearby UAV clears the hub
         ground_delays = [] if hover else traffic.exits(c, g, g + horizon)[:GROUND_CANDIDATES]
         for j in js:
@@ -310,16 +320,26 @@ def plan_leg_reference(
             nxt = (c[0] + int(o[0]), c[1] + int(o[1]), c[2] + int(o[2]))
             is_goal = nxt == goal_cell
             late = near_goal(nxt)
-            for k, (s, e) in enumerate(intervals(nxt)):
-                x = _departure(max(g, s - 0.5 * d), d, s)
+            hold = request.goal_wait if is_goal else 0.0
+            for k, (s, e, ps, pe) in enumerate(intervals(nxt)):
+                x = departure_at(max(g, s - 0.5 * d), d, s)
+                if x + d < ps:  # arrive within the presence interval
+                    x = ps - d
+                    while x + d < ps:
+                        x = math.nextafter(x, math.inf)
+                x = constrained(c, j, x, ground)
                 if 0.5 * (x + (x + d)) > i_end:
                     continue  # cannot leave c before its interval closes
+                if x > pe_cur or x + d + hold > pe:
+                    continue  # a presence constraint at c or nxt forbids it
                 if not is_goal and e < x + d + 0.5 * d_min:
                     continue  # no time to leave nxt again before it closes
                 x_max = min(i_end - 0.5 * d, x + horizon)
                 if not is_goal:
                     x_max = min(x_max, e - d - 0.5 * d_min)
-                tries = [x] + [t for t in ground_delays if x < t <= x_max]
+                x_max = min(x_max, min(pe_cur, pe - d - hold))
+                later = (constrained(c, j, t, ground) for t in ground_delays)
+                tries = [x] + [t for t in later if x < t <= x_max]
                 for x_try in tries:
                     met = None
                     if needless(n, k, x_try, d, nxt):
@@ -327,19 +347,32 @@ def plan_leg_reference(
                             continue
                     else:
                         met = traffic.transition(c, nxt, g, hover, x_try, d)
-                        push(n, k, e, x_try, d, met, nxt)
+                        push(n, k, e, x_try, d, met, nxt, pe)
                     if late and not met:
                         x_late = traffic.free_departure(
                             c, nxt, g, hover, x_try, d, x_max, late=True
                         )
-                        if x_late <= x_max and 0.5 * (x_late + (x_late + d)) <= i_end:
-                            push(n, k, e, x_late, d, set(), nxt)
+                        wait_variant(n, k, e, x_late, d, nxt, pe, x_max, i_end, j, ground)
                     if not met:
                         continue
                     wait = request.goal_wait if is_goal else 0.0
                     x_free = traffic.free_departure(c, nxt, g, hover, x_try, d, x_max, wait)
-                    if x_free <= x_max and 0.5 * (x_free + (x_free + d)) <= i_end:
-                        push(n, k, e, x_free, d, set(), nxt)
+                    wait_variant(n, k, e, x_free, d, nxt, pe, x_max, i_end, j, ground)
+
+    def wait_variant(
+        n: int, k: int, e: float, x: float, d: float, nxt: Cell, pe: float, x_max: float,
+        i_end: float, j: int, ground: tuple[int, int] | None,
+    ) -> None:  # fmt: skip
+        """Push the try departing at the free departure ``x`` (met nobody), moved on past
+        any constraint (then counted again) when it still fits."""
+        c = cells[n]
+        xc = constrained(c, j, x, ground)
+        if not (xc <= x_max and 0.5 * (xc + (xc + d)) <= i_end):
+            return
+        met: set[int] = set()
+        if xc != x:
+            met = traffic.transition(c, nxt, arrival[n], not math.isnan(takeoff[n]), xc, d)
+        push(n, k, e, xc, d, met, nxt, pe)
 
     while heap:
         c_n, behind, _, at_f, _, _, n = heapq.heappop(heap)
@@ -363,7 +396,7 @@ def plan_leg_reference(
                 return LegResult("budget", _EMPTY_CELLS, _EMPTY_TIMES, expanded, seq + 1)
         valid = [j for j in range(26) if passable(c, j)]
         sector = int(sector_index(goal - np.asarray(c)))
-        promising = [j for j in valid if keep[sector, j] or _is(c, j, goal_cell)]
+        promising = [j for j in valid if keep[sector, j] or moves_to(c, j, goal_cell)]
         if tier == 1:
             relax(n, [j for j in valid if j not in promising])
             continue
@@ -375,38 +408,12 @@ def plan_leg_reference(
             g = arrival[n]
             if policy == "partial":  # the least order f any of its nodes can get
                 rest = [j for j in valid if j not in promising]
-                f = min((g + float(durations[j])) + weight * h(_step(c, j)) for j in rest)
+                f = min((g + float(durations[j])) + weight * h(step(c, j)) for j in rest)
                 order = (order_key(f), -g)
             else:
                 order = key(c_n, g, h(c), c)
-            heapq.heappush(heap, _entry(c_n, True, policy, *order, seq, n))
+            heapq.heappush(heap, order_entry(c_n, True, policy, *order, seq, n))
     status: LegStatus = (
         "deadline" if pruned_deadline else "endurance" if pruned_endurance else "unreachable"
     )
     return LegResult(status, _EMPTY_CELLS, _EMPTY_TIMES, expanded, seq + 1)
-
-
-def _entry(
-    c: int, deferred: bool, policy: str, f: float, rank: float, seq: int, n: int
-) -> tuple[int, int, float, int, float, int, int]:
-    """OPEN's entry for node ``n``, ordered ``(c, behind, f, at_f, rank, seq)``: a deferred
-    expansion (``deferred``) is *behind* every node of as few conflicts under ``defer`` and
-    at its own ``f`` (*at_f*: after the nodes of equal ``f``) under ``partial``."""
-    behind = deferred and policy == "defer"
-    return (c, int(behind), f, int(deferred and not behind), rank, seq, n)
-
-
-def _departure(x: float, d: float, s: float) -> float:
-    """``x``, nudged up by ulps until the move's midpoint is not before ``s``."""
-    while 0.5 * (x + (x + d)) < s:
-        x = math.nextafter(x, math.inf)
-    return x
-
-
-def _step(c: Cell, j: int) -> Cell:
-    o = OFFSETS[j]
-    return (c[0] + int(o[0]), c[1] + int(o[1]), c[2] + int(o[2]))
-
-
-def _is(c: Cell, j: int, target: Cell) -> bool:
-    return _step(c, j) == target
