@@ -93,6 +93,13 @@ class PlanConfig:
     heuristic_weight: float = 1.0
     """Weight ``w >= 1`` of the heuristic in the leg search's order ``(c, g + w h)`` (1: the
     paper's order; see :class:`~dtapp.search.legs.SearchOptions`)."""
+    batch_window: float | None = None
+    """Batch CBS/ECBS (``cbs``, ``ecbs``): seconds of ``t_init`` grouped into one batch
+    (``None``: :data:`dtapp.solve.cbs.DEFAULT_BATCH_WINDOW`, a minute; ``inf``: one batch)."""
+    focal_weight: float = 1.2
+    """ECBS's suboptimality bound ``W >= 1`` (both levels; Barer et al.'s usual 1.2)."""
+    max_nodes: int = 200_000
+    """Batch CBS/ECBS: constraint-tree nodes expanded per batch before it ends ``failed``."""
 
     def __post_init__(self) -> None:
         if self.neighbourhood_size < 1:
@@ -109,5 +116,11 @@ class PlanConfig:
             raise ValueError(f"--repair-expansions: must be >= 0, got {self.repair_expansions}")
         if not self.improve >= 0.0:
             raise ValueError(f"--improve: must be >= 0, got {self.improve}")
+        if self.batch_window is not None and not self.batch_window > 0:
+            raise ValueError(f"--batch-window: must be > 0, got {self.batch_window}")
+        if not self.focal_weight >= 1.0:
+            raise ValueError(f"--focal-weight: must be >= 1, got {self.focal_weight}")
+        if self.max_nodes < 1:
+            raise ValueError(f"--max-nodes: must be >= 1, got {self.max_nodes}")
         if self.seed < 0:
             raise ValueError(f"--seed: must be >= 0, got {self.seed}")

@@ -5,7 +5,9 @@ Two kinds, both about the searching UAV's own actions (what makes CBS's branchin
 :mod:`dtapp.solve.cbs_constraints`):
 
 - **presence**: the UAV's centre may not be at voxel ``v``'s centre at any instant of the
-  *open* interval ``(t1, t2)`` (hovering there, arriving or leaving then);
+  *open* interval ``(t1, t2)`` (hovering there, arriving or leaving then; the take-off
+  instant of a UAV waiting on the ground counts, its wait before does not, and neither does
+  the final arrival of a leg without a hold: the UAV is gone at the instant it lands);
 - **move**: the UAV may not depart ``v`` by move ``j`` (``OFFSETS[j]``) at an instant of the
   *half-open* ``[t1, t2)``.
 

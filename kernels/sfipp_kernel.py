@@ -346,6 +346,9 @@ def search_kernels() -> SearchKernels:
                     lo = ov[0]
                     hi = ov[1]
                 hold = ti.select(is_goal, goal_hold, 0.0)
+                # the last arrival of a path without a hold is not a presence: the UAV is
+                # gone at the instant it lands (FORMATS rule 1)
+                vanish = is_goal and goal_hold == 0.0
                 hn = heur_f(leg, tx, ty, tz)
                 for k in range(lo, hi):
                     s = 0.0
@@ -368,7 +371,7 @@ def search_kernels() -> SearchKernels:
                     while mid < s:  # rounding: depart one ulp later
                         td = mf.next_up(td)
                         mid = 0.5 * (td + (td + d))
-                    if td + d < ps:  # arrive within the presence interval
+                    if not vanish and td + d < ps:  # arrive within the presence interval
                         td = ps - d
                         while td + d < ps:
                             td = mf.next_up(td)
@@ -376,7 +379,7 @@ def search_kernels() -> SearchKernels:
                     mid = 0.5 * (td + (td + d))
                     if mid > i_end:
                         continue  # cannot leave v before its interval closes
-                    if td > pe_cur or td + d + hold > pe:
+                    if td > pe_cur or (not vanish and td + d + hold > pe):
                         continue  # a presence constraint at v or v' forbids it
                     if not is_goal and e_end < td + d + 0.5 * d_min:
                         continue  # no time to leave v' again before it closes
@@ -385,7 +388,9 @@ def search_kernels() -> SearchKernels:
                         x_max = ti.min(i_end - 0.5 * d, td + horizon)
                         if not is_goal:
                             x_max = ti.min(x_max, e_end - d - 0.5 * d_min)
-                        x_max = ti.min(x_max, ti.min(pe_cur, pe - d - hold))
+                        x_max = ti.min(x_max, pe_cur)
+                        if not vanish:
+                            x_max = ti.min(x_max, pe - d - hold)
                     # tries: the earliest departure, then the ground take-off candidates
                     # in (td, x_max]; each that conflicts also at its first free departure
                     for t in range(n_ground + 1):

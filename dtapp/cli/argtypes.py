@@ -32,6 +32,14 @@ def positive(text: str) -> float:
     return value
 
 
+def positive_or_inf(text: str) -> float:
+    """A number > 0, ``inf`` allowed."""
+    value = _number(text)
+    if not (value > 0 and not math.isnan(value)):
+        raise argparse.ArgumentTypeError(f"must be > 0 (or inf), got {text}")
+    return value
+
+
 def non_negative(text: str) -> float:
     """A finite number >= 0."""
     value = _number(text)

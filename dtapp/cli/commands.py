@@ -131,6 +131,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             max_iterations=args.max_iterations,
             heuristic_weight=args.heuristic_weight,
             max_traffic_wait=args.max_traffic_wait,
+            batch_window=args.batch_window,
+            focal_weight=args.focal_weight,
+            max_nodes=args.max_nodes,
         )
     except ValueError as err:
         raise DtappError(str(err)) from None

@@ -68,7 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     source.add_argument("scenario", nargs="?", help="dtapp-scenario/1 JSON file")
     source.add_argument("--example", choices=EXAMPLES, help="plan a built-in example scenario")
     plan.add_argument("-o", "--output", required=True, help="solution file to write")
-    plan.add_argument("--solver", default="dtapp-iicr", help="multi-agent solver")
+    plan.add_argument(
+        "--solver", default="dtapp-iicr", help="multi-agent solver: dtapp-iicr, pp, cbs, ecbs"
+    )
     plan.add_argument("--planner", default="sfipp-st", help="single-agent planner")
     plan.add_argument("--pruning", default=PlanConfig.pruning, help="neighbour pruning rule")
     plan.add_argument(
@@ -116,6 +118,24 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=PlanConfig.max_traffic_wait,
         help="longest wait for traffic before one move, s (0: the paper's waits only)",
+    )
+    plan.add_argument(
+        "--batch-window",
+        type=argtypes.positive_or_inf,
+        default=None,
+        help="cbs/ecbs: seconds of t_init per batch (default 60; inf: one batch)",
+    )
+    plan.add_argument(
+        "--focal-weight",
+        type=float,
+        default=PlanConfig.focal_weight,
+        help="ecbs: suboptimality bound W >= 1 of both levels (default 1.2)",
+    )
+    plan.add_argument(
+        "--max-nodes",
+        type=argtypes.positive_int,
+        default=PlanConfig.max_nodes,
+        help="cbs/ecbs: constraint-tree nodes expanded per batch before it fails",
     )
     plan.add_argument(
         "--acceptance",

@@ -98,10 +98,12 @@ def broken(
     hold: float = 0.0,
 ) -> list[Presence | Move]:
     """The constraints that a leg's rows break (none for a leg planned with them); ``hold``
-    seconds are spent at the last voxel after the last row (the handover)."""
+    seconds are spent at the last voxel after the last row (the handover). Without a hold
+    the last row is a landing, not a presence (the UAV is gone when it lands)."""
     out: list[Presence | Move] = []
     runs: list[tuple[Cell, float, float]] = []
-    for k in range(len(times)):
+    last = len(times) if hold > 0.0 else len(times) - 1
+    for k in range(last):
         c = (int(cells[k, 0]), int(cells[k, 1]), int(cells[k, 2]))
         if runs and runs[-1][0] == c:
             runs[-1] = (c, runs[-1][1], float(times[k]))

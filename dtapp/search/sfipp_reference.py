@@ -321,23 +321,27 @@ def plan_leg_reference(
             is_goal = nxt == goal_cell
             late = near_goal(nxt)
             hold = request.goal_wait if is_goal else 0.0
+            # the last arrival of a leg without a hold is not a presence (the UAV is gone)
+            vanish = is_goal and request.goal_wait == 0.0
             for k, (s, e, ps, pe) in enumerate(intervals(nxt)):
                 x = departure_at(max(g, s - 0.5 * d), d, s)
-                if x + d < ps:  # arrive within the presence interval
+                if not vanish and x + d < ps:  # arrive within the presence interval
                     x = ps - d
                     while x + d < ps:
                         x = math.nextafter(x, math.inf)
                 x = constrained(c, j, x, ground)
                 if 0.5 * (x + (x + d)) > i_end:
                     continue  # cannot leave c before its interval closes
-                if x > pe_cur or x + d + hold > pe:
+                if x > pe_cur or (not vanish and x + d + hold > pe):
                     continue  # a presence constraint at c or nxt forbids it
                 if not is_goal and e < x + d + 0.5 * d_min:
                     continue  # no time to leave nxt again before it closes
                 x_max = min(i_end - 0.5 * d, x + horizon)
                 if not is_goal:
                     x_max = min(x_max, e - d - 0.5 * d_min)
-                x_max = min(x_max, min(pe_cur, pe - d - hold))
+                x_max = min(x_max, pe_cur)
+                if not vanish:
+                    x_max = min(x_max, pe - d - hold)
                 later = (constrained(c, j, t, ground) for t in ground_delays)
                 tries = [x] + [t for t in later if x < t <= x_max]
                 for x_try in tries:
