@@ -112,10 +112,13 @@ class LowLevel:
         best = self.plan(agent, constraints)
         if best is None or (weight <= 1.0 and slack <= 0.0):
             return best
+        met = self._peer_conflicts(best.path, agent.row, peers)
+        if met == 0:
+            return best
         self._show(peers, agent.row)
         t_init = float(self.run.scenario.fleet.t_init[agent.row])
         focal = self._search(agent, constraints, self.mixed, t_init + weight * best.lb + slack)
-        if focal is None or focal.conflicts >= self._peer_conflicts(best.path, agent.row, peers):
+        if focal is None or focal.conflicts >= met:
             return best
         plan = self._plan_of(agent, focal, best.lb)
         if self._meets_fixed(plan.path, agent.row):

@@ -20,13 +20,14 @@ action the current plan takes, so the same conflict never comes back on a branch
   ``lo < s' - s < hi``, a collision.
 - **Move against hover**: ``i``'s move, departing at ``s``, is inside the ball of radius
   ``R`` round ``j``'s hover voxel during ``(s + e, s + f)`` (:func:`~dtapp.kernels.occupancy.
-  ball_window`); ``j`` hovers there over ``[a, b]``. With ``m`` the middle of the overlap of
-  ``(x_i + e, x_i + f)`` and ``[a, b]`` and ``beta = m - (x_i + e)``: "``i`` not departing in
-  ``[x_i, x_i + beta)``" and "``j`` not present at the voxel during ``(m, x_i + f)``". Any
-  ``s`` and presence instant ``tau`` breaking both have ``e < tau - s < f``: ``i`` is inside
-  the ball while ``j`` is at its centre. Both forbid the current plan (``j`` is present just
-  after ``m``). The split at the overlap's middle balances the two branches; a long hover is
-  then settled by a few successive splits.
+  ball_window`); ``j`` is present there over ``[a, b]`` (a hover, or a single instant: a
+  take-off or a pass-through). For any ``m`` in ``(x_i + e, min(b, x_i + f)]`` with ``beta =
+  m - (x_i + e)``: "``i`` not departing in ``[x_i, x_i + beta)``" and "``j`` not present at
+  the voxel during ``[m, x_i + f)``". Any ``s`` and presence instant ``tau`` breaking both
+  have ``e < tau - s < f``: ``i`` is inside the ball while ``j`` is at its centre. ``m = b``
+  when ``j``'s presence ends inside ``i``'s pass, so either branch settles the conflict (a
+  split at the middle would leave a chain of ever smaller shifts towards ``b``); else the
+  overlap's middle, and a long hover is settled by a few splits of half the pass each.
 - **Presence against presence**: two hovers cannot be a first violation (two hovers close
   at one instant are close just before it), but two take-offs at one instant from close
   voxels (a shared hub) are. Both UAVs are kept off their voxels during one window of length
@@ -187,12 +188,13 @@ def _mover_and_hover(mover: Piece, hover: Piece, rho: float, vs: float) -> tuple
         return Move(mover.cell, mover.target, mover.t0, _just_after(mover.t0)), Presence(
             hover.cell, math.nextafter(lo, -math.inf), math.nextafter(lo, math.inf)
         )
-    # the window's start m lies in [t_in, hi): the presence window (m, t_out) then holds
-    # the presence just before hi, and the move window [x, x + m - t_in) is not empty
-    middle = 0.5 * (lo + hi) if hi > lo else 0.5 * (t_in + hi)
+    # the presence window [m, t_out) and the move window [x, x + m - t_in), m in (t_in, hi]:
+    # m = hi when the presence ends inside the mover's pass (a take-off, a pass-through),
+    # which settles the conflict in either branch; else the overlap's middle
+    middle = hi if hi < t_out else 0.5 * (lo + hi)
     beta = middle - t_in
     move = Move(mover.cell, mover.target, mover.t0, max(mover.t0 + beta, _just_after(mover.t0)))
-    return move, Presence(hover.cell, middle, t_out)
+    return move, Presence(hover.cell, math.nextafter(middle, -math.inf), t_out)
 
 
 def _both_present(
