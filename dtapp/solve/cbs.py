@@ -77,6 +77,7 @@ class CbsStats:
     generated: int = 0
     constraints: int = 0
     root_lower_bound: float = 0.0
+    root_conflicts: int = 0
     largest_batch: int = 0
     outcome: str = "solved"
     per_batch: list[dict[str, float]] = field(default_factory=list)
@@ -86,6 +87,7 @@ class CbsStats:
         self.generated += tree.generated
         self.constraints += tree.constraints
         self.root_lower_bound += tree.root_lb
+        self.root_conflicts += tree.root_conflicts
         self.largest_batch = max(self.largest_batch, size)
         self.per_batch.append(
             {"agents": size, "expanded": tree.expanded, "seconds": round(seconds, 4)}
@@ -151,6 +153,7 @@ def _solve(
         "low_level_searches": low.searches,
         "constraints": stats.constraints,
         "root_lower_bound": stats.root_lower_bound,
+        "root_conflicts": stats.root_conflicts,
         "largest_batch": stats.largest_batch,
         "batch_outcome": stats.outcome,
         "per_batch": stats.per_batch,

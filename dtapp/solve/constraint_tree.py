@@ -86,6 +86,7 @@ class TreeStats:
     generated: int = 0
     constraints: int = 0
     root_lb: float = 0.0
+    root_conflicts: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,6 +120,7 @@ def search_tree(
         root_plans[row] = plan
     root = _node(scenario, root_plans, {row: LegConstraints() for row in agents}, None, None)
     stats.root_lb = root.lb
+    stats.root_conflicts = root.conflicts
     stats.generated = 1
     best = root
     seq = itertools.count()
