@@ -89,9 +89,11 @@ def summarize(experiment: Experiment, rows: list[Row], out: Path) -> str:
         "solver said `solved` and the validator agreed.",
         "",
     ]
+    if experiment.paper_reading:
+        lines += ["## The paper's reading of its figure", "", experiment.paper_reading, ""]
     skipped = [r for r in rows if r["status"] == "skipped"]
     if skipped:
-        lines[-1:-1] = [
+        lines[7:7] = [
             f"- {len(skipped)} runs were skipped (`--stop-unsolved`): their variant solved no "
             "run of a smaller fleet with the same NFZs and density. They count as unsolved "
             "at the time limit."

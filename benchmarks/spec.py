@@ -100,6 +100,8 @@ class Experiment:
     time_limits: dict[int, float]
     variants: tuple[Variant, ...]
     paper: tuple[PaperFigure, ...] = field(default=())
+    paper_reading: str = ""
+    """The paper's own reading of the figure this experiment reproduces (for the summary)."""
 
     def limit_for(self, agents: int) -> float:
         return self.time_limits.get(agents, self.time_limit)
@@ -241,6 +243,7 @@ def parse(text: str, where: str) -> Experiment:
         time_limits=time_limits,
         variants=tuple(pool[n] for n in names),
         paper=tuple(_paper(row, f"{where}: paper[{i}]") for i, row in enumerate(r.rows("paper"))),
+        paper_reading=r.string("paper_reading", default=""),
     )
     if experiment.seeds < 1 or not experiment.agents or experiment.time_limit <= 0:
         raise SpecError(f"{where}: seeds, agents and time_limit must be positive")

@@ -146,6 +146,10 @@ def test_builtin_experiments_load_with_the_papers_figures() -> None:
     assert len(exp1.paper) == 12
     exp3 = load("exp3")
     assert exp3.limit_for(1000) == 900 and exp3.limit_for(100) == 500
+    exp2 = load("exp2")
+    assert {"cbs", "ecbs", "dtapp-iicr", "pp"} <= {v.name for v in exp2.variants}
+    for name in ("exp2", "exp3", "exp4"):  # the paper's own reading of its figure
+        assert "DTAPP-IICR" in load(name).paper_reading
     faithful = next(v for v in exp1.variants if v.name == "paper-faithful")
     config = faithful.config(300.0, 1)
     assert (config.pruning, config.heuristic, config.max_traffic_wait, config.acceptance) == (

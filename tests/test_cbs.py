@@ -366,3 +366,34 @@ def test_cli_plans_with_cbs_and_rejects_a_bad_focal_weight(
     err = capsys.readouterr().err.strip().splitlines()
     assert code != 0 and len(err) == 1 and "--focal-weight" in err[0]
     assert not (tmp_path / "bad.json").exists()
+
+
+def test_ctrl_c_keeps_the_best_node_of_the_batch_being_searched(tmp_path: Path) -> None:
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from dtapp.formats.scenario import save_scenario
+
+    scenario = tmp_path / "hard.json"
+    save_scenario(random_outbound_batch(1, 4), scenario)  # a batch CBS cannot finish
+    out = tmp_path / "plan.json"
+    env = dict(os.environ, DTAPP_DISABLE_PLUGIN_AUTOLOAD="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dtapp.cli", "plan", str(scenario), "-o", str(out), "--solver",
+         "cbs", "--batch-window", "inf", "--time-limit", "600", "--quiet"],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(25.0)  # past the start-up (kernels loaded or compiled) and into the search
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    plan = json.loads(out.read_text())
+    assert plan["stats"]["interrupted"] is True and plan["stats"]["batch_outcome"] == "interrupted"
+    assert len(plan["paths"]) == 4 and plan["status"] == "failed"
+    from dtapp.formats import load_scenario
+
+    report = validate(load_scenario(scenario), load_solution(out))
+    assert report.rules_broken() == {"separation"}

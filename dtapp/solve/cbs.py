@@ -80,6 +80,7 @@ class CbsStats:
     root_conflicts: int = 0
     largest_batch: int = 0
     outcome: str = "solved"
+    interrupted: bool = False
     per_batch: list[dict[str, float]] = field(default_factory=list)
 
     def add(self, tree: TreeStats, size: int, outcome: str, seconds: float) -> None:
@@ -131,7 +132,6 @@ def _solve(
     window = config.batch_window if config.batch_window is not None else DEFAULT_BATCH_WINDOW
     rows = [r for r in range(len(scenario.fleet)) if r not in run.rejected]
     groups = batches(scenario, rows, window)
-    interrupted = False
     planned = 0
     try:
         for group in groups:
@@ -140,13 +140,15 @@ def _solve(
                 break
             planned += len(group)
             progress.initial(planned, len(rows))
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt:  # between two tree searches (within one, the search stops)
+        stats.interrupted = True
+    interrupted = stats.interrupted
+    if interrupted:
         stats.outcome = "interrupted"
     solution = build_solution(run, dict(run.paths), stats.expanded, [], interrupted)
     extra = {
         "batches": stats.batches,
-        "batch_window": window,
+        "batch_window": window if math.isfinite(window) else None,  # None: one batch
         "focal_weight": weight,
         "ct_expanded": stats.expanded,
         "ct_generated": stats.generated,
@@ -254,6 +256,8 @@ def _phase(
     )
     stats.add(result.stats, len(agents), result.outcome, time.perf_counter() - started)
     plans = result.best.plans if result.best is not None else {}
+    if result.outcome == "interrupted":
+        stats.interrupted = True
     return result.outcome == "solved", plans
 
 

@@ -17,7 +17,8 @@ conflict-free node is optimal; with ``W > 1`` its cost is at most ``W`` times th
 optimum (the low level's legs cost at most ``W`` times their own bounds).
 
 The search stops at a conflict-free node (``solved``), when the open list is empty (no plan
-of the batch exists: ``infeasible``), at the node limit or at the deadline (``limit``).
+of the batch exists: ``infeasible``), at the node limit or at the deadline (``limit``), or
+at Ctrl-C (``interrupted``, with the best node so far).
 Nodes whose replanned agent has no leg at all are not generated.
 """
 
@@ -36,7 +37,7 @@ from dtapp.solve.bookkeeping import conflict_pairs
 from dtapp.solve.cbs_agents import Agent, AgentPlan
 from dtapp.solve.cbs_branching import Constraint, branch
 
-Outcome = Literal["solved", "infeasible", "limit"]
+Outcome = Literal["solved", "infeasible", "limit", "interrupted"]
 Planner = Callable[[Agent, LegConstraints, dict[int, UavPath]], AgentPlan | None]
 """``(agent, its constraints, the node's paths by row) -> plan or None``."""
 
@@ -111,79 +112,109 @@ def search_tree(
     ``time.perf_counter()`` instant; ``slack`` seconds widen the focal bound (the low
     level's own slack over all agents). Every agent must have a plan at the root (the caller
     rejects the ones that have none)."""
-    stats = TreeStats()
-    root_plans: dict[int, AgentPlan] = {}
-    for row, agent in agents.items():
-        plan = planner(agent, LegConstraints(), {r: p.path for r, p in root_plans.items()})
-        if plan is None:
-            raise ValueError(f"agent {row} has no leg at the root")
-        root_plans[row] = plan
-    root = _node(scenario, root_plans, {row: LegConstraints() for row in agents}, None, None)
-    stats.root_lb = root.lb
-    stats.root_conflicts = root.conflicts
-    stats.generated = 1
-    best = root
-    seq = itertools.count()
-    by_lb: list[tuple[float, int, Node]] = []
-    waiting: list[tuple[float, int, Node]] = []
-    focal: list[tuple[int, float, int, Node]] = []
-    closed: set[int] = set()
+    search = _TreeSearch(scenario, agents, planner, weight, slack)
+    try:
+        return search.run(deadline, max_nodes, on_expand)
+    except KeyboardInterrupt:
+        return TreeResult("interrupted", search.best, search.stats)
 
-    def push(node: Node) -> None:
-        k = next(seq)
-        heapq.heappush(by_lb, (node.lb, k, node))
-        heapq.heappush(waiting, (node.cost, k, node))
 
-    push(root)
-    bound = -1.0
-    while by_lb:
-        while by_lb and id(by_lb[0][2]) in closed:
-            heapq.heappop(by_lb)
-        if not by_lb:
-            break
-        bound = max(bound, weight * by_lb[0][0] + slack + BOUND_TOLERANCE)
-        while waiting and (waiting[0][0] <= bound or not focal):
-            cost, k, node = heapq.heappop(waiting)
-            heapq.heappush(focal, (node.conflicts, cost, k, node))
-        _, _, _, node = heapq.heappop(focal)
-        closed.add(id(node))
-        if node.conflicts < best.conflicts or (
-            node.conflicts == best.conflicts and node.cost < best.cost
-        ):
-            best = node
-        if node.first is None:
-            return TreeResult("solved", node, stats)
-        if stats.expanded >= max_nodes or time.perf_counter() >= deadline:
-            return TreeResult("limit", best, stats)
-        stats.expanded += 1
-        if on_expand is not None:
-            on_expand(node, stats)
+class _TreeSearch:
+    """One tree search's state: the open lists (by bound, waiting by cost, focal by
+    conflicts) and the best node seen."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        agents: dict[int, Agent],
+        planner: Planner,
+        weight: float,
+        slack: float,
+    ) -> None:
+        self.scenario, self.agents, self.planner = scenario, agents, planner
+        self.weight, self.slack = weight, slack
+        self.stats = TreeStats()
+        self.best: Node | None = None
+        self._seq = itertools.count()
+        self._by_lb: list[tuple[float, int, Node]] = []
+        self._waiting: list[tuple[float, int, Node]] = []
+        self._focal: list[tuple[int, float, int, Node]] = []
+
+    def _push(self, node: Node) -> None:
+        k = next(self._seq)
+        heapq.heappush(self._by_lb, (node.lb, k, node))
+        heapq.heappush(self._waiting, (node.cost, k, node))
+
+    def _root(self) -> Node:
+        plans: dict[int, AgentPlan] = {}
+        for row, agent in self.agents.items():
+            plan = self.planner(agent, LegConstraints(), {r: p.path for r, p in plans.items()})
+            if plan is None:
+                raise ValueError(f"agent {row} has no leg at the root")
+            plans[row] = plan
+        return _node(self.scenario, plans, {row: LegConstraints() for row in self.agents})
+
+    def run(
+        self,
+        deadline: float,
+        max_nodes: int,
+        on_expand: Callable[[Node, TreeStats], None] | None,
+    ) -> TreeResult:
+        stats = self.stats
+        root = self._root()
+        stats.root_lb, stats.root_conflicts, stats.generated = root.lb, root.conflicts, 1
+        self.best = root
+        self._push(root)
+        closed: set[int] = set()
+        bound = -1.0
+        while self._by_lb:
+            while self._by_lb and id(self._by_lb[0][2]) in closed:
+                heapq.heappop(self._by_lb)
+            if not self._by_lb:
+                break
+            bound = max(bound, self.weight * self._by_lb[0][0] + self.slack + BOUND_TOLERANCE)
+            while self._waiting and (self._waiting[0][0] <= bound or not self._focal):
+                cost, k, waiting = heapq.heappop(self._waiting)
+                heapq.heappush(self._focal, (waiting.conflicts, cost, k, waiting))
+            node = heapq.heappop(self._focal)[3]
+            closed.add(id(node))
+            if (node.conflicts, node.cost) < (self.best.conflicts, self.best.cost):
+                self.best = node
+            if node.first is None:
+                return TreeResult("solved", node, stats)
+            if stats.expanded >= max_nodes or time.perf_counter() >= deadline:
+                return TreeResult("limit", self.best, stats)
+            stats.expanded += 1
+            if on_expand is not None:
+                on_expand(node, stats)
+            self._expand(node)
+        return TreeResult("infeasible", self.best, stats)
+
+    def _expand(self, node: Node) -> None:
+        assert node.first is not None
         i, j, t = node.first
         paths = node.paths
-        for row, constraint in zip(
-            (i, j), branch(scenario, i, paths[i], j, paths[j], t), strict=True
-        ):
+        pair = branch(self.scenario, i, paths[i], j, paths[j], t)
+        for row, constraint in zip((i, j), pair, strict=True):
             constraints = dict(node.constraints)
             constraints[row] = _with(constraints[row], constraint)
-            stats.constraints += 1
+            self.stats.constraints += 1
             others = {r: p for r, p in paths.items() if r != row}
-            plan = planner(agents[row], constraints[row], others)
+            plan = self.planner(self.agents[row], constraints[row], others)
             if plan is None:
                 continue
             plans = dict(node.plans)
             plans[row] = plan
-            child = _node(scenario, plans, constraints, node, (row, constraint))
-            stats.generated += 1
-            push(child)
-    return TreeResult("infeasible", best, stats)
+            self._push(_node(self.scenario, plans, constraints, node, (row, constraint)))
+            self.stats.generated += 1
 
 
 def _node(
     scenario: Scenario,
     plans: dict[int, AgentPlan],
     constraints: dict[int, LegConstraints],
-    parent: Node | None,
-    split: tuple[int, Constraint] | None,
+    parent: Node | None = None,
+    split: tuple[int, Constraint] | None = None,
 ) -> Node:
     rows = sorted(plans)
     pairs = conflict_pairs(scenario, {r: plans[r].path for r in rows}, rows)
