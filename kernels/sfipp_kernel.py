@@ -153,6 +153,8 @@ def search_kernels() -> SearchKernels:
                 moved = 1
                 y = y2
             rounds += 1
+        if moved != 0:  # not settled: no such departure is tried
+            y = ti.math.inf
         return y
 
     constrained = compile_kernel(constrained_departure, "func")
@@ -445,15 +447,23 @@ def search_kernels() -> SearchKernels:
                                         tr.q, here, there, g, hover, xt, d, x_max,
                                         ti.select(is_goal and ph == 1, goal_wait, 0.0), ph - 1,
                                     )  # fmt: skip
+                                    # moved on past the constraints, then past the traffic
+                                    # again, until both leave it
+                                    wait = ti.select(is_goal and ph == 1, goal_wait, 0.0)
                                     xc = constrained(cons, mc_lo, n_mc, cf, j, xp, ground_rows)
-                                    if not (xc <= x_max and 0.5 * (xc + (xc + d)) <= i_end):
+                                    rounds = 0
+                                    while (xc != xp and xc <= x_max
+                                           and rounds < CONSTRAINT_ROUNDS):  # fmt: skip
+                                        xp = fn.free_departure(
+                                            tr.q, here, there, g, hover, xc, d, x_max, wait, 0
+                                        )
+                                        xc = constrained(cons, mc_lo, n_mc, cf, j, xp, ground_rows)
+                                        rounds += 1
+                                    if xc != xp:
+                                        continue
+                                    if not (xp <= x_max and 0.5 * (xp + (xp + d)) <= i_end):
                                         continue
                                     stamp = lf.next_stamp(tr.q.mark, stamp, n_mark)
-                                    if xc != xp:  # pushed on by a constraint: count it again
-                                        xp = xc
-                                        cnt = fn.transition_count(
-                                            tr.q, here, there, g, hover, xp, d, stamp
-                                        )
                             # push the node departing at xp with cnt newly met UAVs
                             g2 = xp + d
                             t0 = takeoff

@@ -174,3 +174,52 @@ def test_constrained_searches_with_traffic_agree_with_the_reference() -> None:
                 assert broken(cons, kernel.cells, kernel.times, hold=request.goal_wait) == []
                 changed += int(not np.array_equal(kernel.times, free.times))
     assert compared >= 15 and changed >= 5, (compared, changed)
+
+
+def test_a_departure_past_a_constraint_is_moved_past_the_traffic_again() -> None:
+    # the soft UAV sits by the middle of the move during [0, 5] and [7.5, 9]: departures
+    # free of it are [4.72, 6.78] and from 8.72; a move constraint on [4, 7) leaves only the
+    # second, which the search must still find (constraint, then traffic, then both settled)
+    from dtapp import parse_scenario
+    from dtapp.kernels.conflicts import Segments
+    from dtapp.kernels.occupancy import SoftObstacles
+    from dtapp.plugins.pruning import no_pruning
+    from dtapp.search.legs import LegRequest, SearchOptions
+    from dtapp.search.planner import search_space
+    from tests import builders as b
+
+    uavs = [b.uav(u, hub=(0, 0, 0), delivery=(1, 0, 0), speed=1.0, radius=0.1) for u in "ij"]
+    s = parse_scenario(b.scenario(uavs, shape=(2, 1, 1), safety_buffer=0.1))
+    space = search_space(s)
+    soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
+    near, far = [0.5, 0.2, 0.0], [0.5, 50.0, 0.0]
+    soft.insert(
+        1,
+        Segments(
+            uav=np.array([1, 1, 1, 1], np.int32),
+            t0=np.array([0.0, 5.0, 7.5, 9.0]),
+            t1=np.array([5.0, 7.5, 9.0, 20.0]),
+            p0=np.array([near, far, near, far]),
+            p1=np.array([near, far, near, far]),
+        ),
+    )
+    options = SearchOptions(no_pruning(), max_traffic_wait=30.0)
+    cases = [
+        (LegConstraints(), 4.7, 4.8),
+        (LegConstraints(moves=(Move((0, 0, 0), (1, 0, 0), 4.0, 7.0),)), 8.7, 8.8),
+    ]
+    for airborne in (True, False):
+        if not airborne:  # on the ground, a presence window at the hub bars the take-off
+            cases[1] = (LegConstraints(presence=(Presence((0, 0, 0), 4.0, 7.0),)), 8.7, 8.8)
+        for cons, lo, hi in cases:
+            request = LegRequest(
+                start=(0, 0, 0), goal=(1, 0, 0), depart=0.0, speed=1.0,
+                exempt=((0, 0, 0), (1, 0, 0)), radius=0.1, on_ground=not airborne,
+                constraints=cons,
+            )  # fmt: skip
+            kernel = plan_leg_kernel(space, request, options, soft, 0)
+            reference = plan_leg_reference(space, request, options, soft, 0)
+            assert_same(kernel, reference, str(cons))
+            assert kernel.found and kernel.conflicts == 0, (airborne, cons, kernel.times)
+            departure = float(kernel.times[-2])
+            assert lo < departure < hi, (airborne, cons, kernel.times)

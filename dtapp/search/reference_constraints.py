@@ -9,6 +9,8 @@ import math
 
 from dtapp.kernels.sfipp_constraints import EMPTY_TABLE, ConstraintTable, build_table
 from dtapp.kernels.sfipp_kernel import CONSTRAINT_ROUNDS
+
+__all__ = ["CONSTRAINT_ROUNDS", "ReferenceConstraints"]
 from dtapp.search.legs import LegRequest, SearchSpace
 
 Row = tuple[float, float, float, float]
@@ -65,6 +67,6 @@ class ReferenceConstraints:
             if ground is not None:
                 y = self.table.ground_free(ground[0], ground[1], y)
             if y == x:
-                break
+                return x
             x = y
-        return x
+        return math.inf  # not settled: no such departure is tried

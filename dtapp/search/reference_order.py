@@ -1,12 +1,13 @@
-"""The order of the reference leg search's OPEN list and its small move helpers
-(:mod:`dtapp.search.sfipp_reference` states the order: fewest conflicts first, then
-``behind``, the rounded ``f``, ``at_f``, the rank and insertion order)."""
+"""The order of the reference leg search's OPEN list (:mod:`dtapp.search.sfipp_reference`
+states it: fewest conflicts first, then ``behind``, the rounded ``f``, ``at_f``, the rank
+and insertion order) and its small move helpers: which moves are passable, where they lead."""
 
 from __future__ import annotations
 
 import math
 
 from dtapp.kernels.sfipp import ORDER_QUANTUM
+from dtapp.search.legs import SearchSpace
 from dtapp.search.pruning import OFFSETS
 
 Cell = tuple[int, int, int]
@@ -43,3 +44,22 @@ def step(c: Cell, j: int) -> Cell:
 
 def moves_to(c: Cell, j: int, target: Cell) -> bool:
     return step(c, j) == target
+
+
+def passable(space: SearchSpace, c: Cell, j: int) -> bool:
+    """Whether move ``j`` from ``c`` stays on the grid, in free voxels and, without corner
+    cutting, clear of every voxel its bounding box touches."""
+    nx, ny, nz = space.shape
+    x, y, z = c
+    dx, dy, dz = (int(v) for v in OFFSETS[j])
+    tx, ty, tz = x + dx, y + dy, z + dz
+    if not (0 <= tx < nx and 0 <= ty < ny and 0 <= tz < nz) or not space.free[tx, ty, tz]:
+        return False
+    if space.corner_cutting:
+        return True
+    for a in (0, 1):
+        for b in (0, 1):
+            for cc in (0, 1):
+                if not space.free[x + a * dx, y + b * dy, z + cc * dz]:
+                    return False
+    return True

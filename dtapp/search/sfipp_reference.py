@@ -84,6 +84,8 @@ the law where the paper's pseudo-code is loose:
   is the node's own take-off time plus ``airborne_budget``.
 - **Heuristic**: octile 26-connected distance over speed (exact in open air), or the
   paper's straight-line distance.
+- **Constraints** (``LegRequest.constraints``, batch CBS's): as
+  :mod:`dtapp.kernels.sfipp_constraints` states, via :mod:`dtapp.search.reference_constraints`.
 """
 
 from __future__ import annotations
@@ -109,8 +111,15 @@ from dtapp.search.legs import (
     move_duration,
 )
 from dtapp.search.pruning import OFFSETS, sector_index
-from dtapp.search.reference_constraints import ReferenceConstraints
-from dtapp.search.reference_order import departure_at, moves_to, order_entry, order_key, step
+from dtapp.search.reference_constraints import CONSTRAINT_ROUNDS, ReferenceConstraints
+from dtapp.search.reference_order import (
+    departure_at,
+    moves_to,
+    order_entry,
+    order_key,
+    passable,
+    step,
+)
 from dtapp.search.reference_path import backtrack
 from dtapp.search.reference_traffic import ReferenceTraffic
 
@@ -134,7 +143,6 @@ def plan_leg_reference(
     self_row: int = -1,
 ) -> LegResult:
     """Plan one leg; see the module docstring for the exact semantics."""
-    nx, ny, nz = space.shape
     goal = np.asarray(request.goal, np.int64)
     exempt = {tuple(int(c) for c in e) for e in request.exempt}
     vs, speed = space.voxel_size, request.speed
@@ -158,21 +166,6 @@ def plan_leg_reference(
     def h(c: Cell) -> float:
         bound = 0.0 if goal_landmarks is None else landmarks.bound(c, goal_landmarks)  # type: ignore[union-attr]
         return heuristic_time(np.asarray(c), goal, options.heuristic, vs, speed, bound)
-
-    def passable(c: Cell, j: int) -> bool:
-        x, y, z = c
-        dx, dy, dz = (int(v) for v in OFFSETS[j])
-        tx, ty, tz = x + dx, y + dy, z + dz
-        if not (0 <= tx < nx and 0 <= ty < ny and 0 <= tz < nz) or not space.free[tx, ty, tz]:
-            return False
-        if space.corner_cutting:
-            return True
-        for a in (0, 1):
-            for b in (0, 1):
-                for cc in (0, 1):
-                    if not space.free[x + a * dx, y + b * dy, z + cc * dz]:
-                        return False
-        return True
 
     start_cell: Cell = (int(request.start[0]), int(request.start[1]), int(request.start[2]))
     goal_cell: Cell = (int(goal[0]), int(goal[1]), int(goal[2]))
@@ -356,27 +349,28 @@ def plan_leg_reference(
                         x_late = traffic.free_departure(
                             c, nxt, g, hover, x_try, d, x_max, late=True
                         )
-                        wait_variant(n, k, e, x_late, d, nxt, pe, x_max, i_end, j, ground)
+                        wait_variant(n, k, e, x_late, d, nxt, pe, x_max, i_end, j, ground, 0.0)
                     if not met:
                         continue
                     wait = request.goal_wait if is_goal else 0.0
                     x_free = traffic.free_departure(c, nxt, g, hover, x_try, d, x_max, wait)
-                    wait_variant(n, k, e, x_free, d, nxt, pe, x_max, i_end, j, ground)
+                    wait_variant(n, k, e, x_free, d, nxt, pe, x_max, i_end, j, ground, wait)
 
     def wait_variant(
         n: int, k: int, e: float, x: float, d: float, nxt: Cell, pe: float, x_max: float,
-        i_end: float, j: int, ground: tuple[int, int] | None,
+        i_end: float, j: int, ground: tuple[int, int] | None, wait: float,
     ) -> None:  # fmt: skip
-        """Push the try departing at the free departure ``x`` (met nobody), moved on past
-        any constraint (then counted again) when it still fits."""
-        c = cells[n]
+        """Push the try departing at the free departure ``x`` (met nobody): moved on past any
+        constraint, then past the traffic again, until both leave it (the kernel's loop)."""
+        c, hover = cells[n], not math.isnan(takeoff[n])
         xc = constrained(c, j, x, ground)
-        if not (xc <= x_max and 0.5 * (xc + (xc + d)) <= i_end):
-            return
-        met: set[int] = set()
-        if xc != x:
-            met = traffic.transition(c, nxt, arrival[n], not math.isnan(takeoff[n]), xc, d)
-        push(n, k, e, xc, d, met, nxt, pe)
+        for _ in range(CONSTRAINT_ROUNDS):
+            if xc == x or not xc <= x_max:
+                break
+            x = traffic.free_departure(c, nxt, arrival[n], hover, xc, d, x_max, wait)
+            xc = constrained(c, j, x, ground)
+        if xc == x and x <= x_max and 0.5 * (x + (x + d)) <= i_end:
+            push(n, k, e, x, d, set(), nxt, pe)
 
     while heap:
         c_n, behind, _, at_f, _, _, n = heapq.heappop(heap)
@@ -398,7 +392,7 @@ def plan_leg_reference(
                 return LegResult("found", *rows, expanded, seq + 1, c_n)
             if expanded >= options.max_expansions:
                 return LegResult("budget", _EMPTY_CELLS, _EMPTY_TIMES, expanded, seq + 1)
-        valid = [j for j in range(26) if passable(c, j)]
+        valid = [j for j in range(26) if passable(space, c, j)]
         sector = int(sector_index(goal - np.asarray(c)))
         promising = [j for j in valid if keep[sector, j] or moves_to(c, j, goal_cell)]
         if tier == 1:

@@ -184,9 +184,12 @@ def _mover_and_hover(mover: Piece, hover: Piece, rho: float, vs: float) -> tuple
     assert mover.target is not None
     t_in, t_out = _ball(hover.cell, mover, rho, vs)
     lo, hi = max(t_in, hover.t0), min(t_out, hover.t1)
-    if not (hi >= lo and hi > t_in):  # numerically touching only: the two actions at once
+    if not (hi >= lo and hi > t_in):
+        # numerically touching only (never for a violation the conflict kernel reports): the
+        # mover's departure and an instant of the presence, each forbidden alone
+        at = min(max(lo, hover.t0), hover.t1)
         return Move(mover.cell, mover.target, mover.t0, _just_after(mover.t0)), Presence(
-            hover.cell, math.nextafter(lo, -math.inf), math.nextafter(lo, math.inf)
+            hover.cell, math.nextafter(at, -math.inf), math.nextafter(at, math.inf)
         )
     # the presence window [m, t_out) and the move window [x, x + m - t_in), m in (t_in, hi]:
     # m = hi when the presence ends inside the mover's pass (a take-off, a pass-through),
@@ -208,10 +211,11 @@ def _both_present(
     ``rho``."""
     gap = float(np.linalg.norm(np.subtract(_point(a.cell, vs), _point(b.cell, vs))))
     delta = min(min((rho - gap) / v, vs / v) for v in speeds)
-    if not delta > 0.0:
-        delta = _just_after(t) - t
     lo = math.nextafter(t, -math.inf)
-    return Presence(a.cell, lo, lo + delta), Presence(b.cell, lo, lo + delta)
+    hi = lo + delta if delta > 0.0 else math.nextafter(t, math.inf)
+    return Presence(a.cell, lo, max(hi, math.nextafter(t, math.inf))), Presence(
+        b.cell, lo, max(hi, math.nextafter(t, math.inf))
+    )
 
 
 def _just_after(t: float) -> float:
