@@ -332,6 +332,17 @@ def test_a_hard_batch_stops_at_the_time_limit_with_its_best_node() -> None:
     assert len(sol.paths) == 4
 
 
+def test_a_roundtrip_batch_that_fails_leaves_no_half_planned_roundtrip() -> None:
+    hard = random_outbound_batch(1, 4)
+    f = hard.fleet
+    fleet = dataclasses.replace(f, outbound=np.zeros(len(f), bool))
+    s = dataclasses.replace(hard, fleet=fleet)
+    sol = solve(s, "cbs", batch_window=ONE_BATCH, time_limit=3.0)
+    assert sol.stats["batch_outcome"] == "limit"
+    assert all(len(p.times) and np.array_equal(p.cells[0], p.cells[-1]) for p in sol.paths)
+    assert len(sol.paths) + len(sol.rejected) == 4 and sol.rejected
+
+
 def test_roundtrips_plan_in_two_phases_and_validate() -> None:
     gen = default_parts()["generator"].create("mcs")
     s = gen.generate(gen.config_type(agents=30, mission="roundtrip", seed=3))

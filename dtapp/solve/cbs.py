@@ -180,8 +180,15 @@ def _batch(
     agents = {r: Agent(r) for r in group}
     solved, done = _phase(run, low, agents, weight, stats, progress)
     if not solved:
+        # the best node's outbound missions are kept; a roundtrip without its return leg is
+        # no plan at all (FORMATS rule 1), so those UAVs are left out with the reason
         for row, plan in done.items():
-            run.paths[row] = plan.path
+            if bool(fleet.outbound[row]):
+                run.paths[row] = plan.path
+            else:
+                run.rejected[row] = (
+                    "not planned: its batch's search ended with the outbound legs in conflict"
+                )
         return False
     returns: dict[int, Agent] = {}
     for row, plan in done.items():
