@@ -85,12 +85,6 @@ class LegConstraints:
         return rows
 
 
-def cells_of(constraints: LegConstraints) -> NDArray[np.int64]:
-    """Every voxel a constraint names (for display and tests)."""
-    cells = [p.cell for p in constraints.presence] + [m.cell for m in constraints.moves]
-    return np.array(cells, np.int64).reshape(-1, 3)
-
-
 def broken(
     constraints: LegConstraints,
     cells: NDArray[np.int64],
