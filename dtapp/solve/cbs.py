@@ -192,10 +192,10 @@ def _batch(
         return False
     returns: dict[int, Agent] = {}
     for row, plan in done.items():
+        low.fix(row, plan.path)  # hard for the return legs (a roundtrip's: until its hold ends)
         if bool(fleet.outbound[row]):
             run.paths[row] = plan.path
             continue
-        low.fix(row, plan.path)
         k = handover_end(scenario, row, plan.path)
         returns[row] = Agent(
             row,
