@@ -28,6 +28,7 @@ batches are not planned.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -160,14 +161,7 @@ def _solve(
         "batch_outcome": stats.outcome,
         "per_batch": stats.per_batch,
     }
-    return Solution(
-        scenario=solution.scenario,
-        status=solution.status,
-        paths=solution.paths,
-        rejected=solution.rejected,
-        reasons=solution.reasons,
-        stats={**solution.stats, **extra},
-    )
+    return dataclasses.replace(solution, stats={**solution.stats, **extra})
 
 
 def _batch(

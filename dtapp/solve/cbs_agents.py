@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from dtapp.formats.tolerances import SEPARATION_TOL
-from dtapp.kernels.conflicts import ConflictIndex
+from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs
 from dtapp.kernels.traffic import TrafficIndex
 from dtapp.model import Scenario, UavPath
 from dtapp.search.constraints import LegConstraints
@@ -166,37 +166,32 @@ class LowLevel:
                 self._shown[row] = path
 
     def _peer_conflicts(self, path: UavPath, me: int, peers: dict[int, UavPath]) -> int:
-        rows = [r for r in peers if r != me]
-        if not rows:
+        others = {r: p for r, p in peers.items() if r != me}
+        if not others:
             return 0
         scenario = self.run.scenario
-        vs = scenario.grid.voxel_size
-        index = ConflictIndex(
-            fleet_segments([peers[r] for r in rows], rows, vs),
-            scenario.fleet.radius,
-            scenario.safety_buffer,
-            SEPARATION_TOL,
-        )
-        hits = index.query(path_segments(path, me, vs), float(scenario.fleet.radius[me]), me)
-        return len(np.unique(hits.b))
+        return len(np.unique(_met(scenario, _conflict_index(scenario, others), path, me).b))
 
     def _meets_fixed(self, path: UavPath, me: int) -> bool:
         if not self._fixed:
             return False
         scenario = self.run.scenario
-        vs = scenario.grid.voxel_size
         if self._fixed_index is None:
-            rows = sorted(self._fixed)
-            self._fixed_index = ConflictIndex(
-                fleet_segments([self._fixed[r] for r in rows], rows, vs),
-                scenario.fleet.radius,
-                scenario.safety_buffer,
-                SEPARATION_TOL,
-            )
-        hits = self._fixed_index.query(
-            path_segments(path, me, vs), float(scenario.fleet.radius[me]), me
-        )
-        return len(hits) > 0
+            self._fixed_index = _conflict_index(scenario, self._fixed)
+        return len(_met(scenario, self._fixed_index, path, me)) > 0
+
+
+def _conflict_index(scenario: Scenario, paths: dict[int, UavPath]) -> ConflictIndex:
+    """The fleet conflict kernel's index of ``paths`` (by row), at the validator's threshold."""
+    rows = sorted(paths)
+    segments = fleet_segments([paths[r] for r in rows], rows, scenario.grid.voxel_size)
+    return ConflictIndex(segments, scenario.fleet.radius, scenario.safety_buffer, SEPARATION_TOL)
+
+
+def _met(scenario: Scenario, index: ConflictIndex, path: UavPath, me: int) -> ConflictPairs:
+    """The indexed UAVs that UAV ``me`` flying ``path`` comes too close to."""
+    segments = path_segments(path, me, scenario.grid.voxel_size)
+    return index.query(segments, float(scenario.fleet.radius[me]), me)
 
 
 def _requests(
