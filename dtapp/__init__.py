@@ -13,7 +13,9 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from dtapp.check import ValidationReport, Violation, validate
     from dtapp.config import PlanConfig
-    from dtapp.errors import DtappError, ScenarioError, SolutionError
+    from dtapp.controller import Controller, ControllerConfig, Decision
+    from dtapp.controller.replay import replay
+    from dtapp.errors import DtappError, EventsError, ScenarioError, SolutionError
     from dtapp.formats import (
         load_scenario,
         load_solution,
@@ -35,7 +37,12 @@ _HOMES: dict[str, str] = {
     "Violation": "dtapp.check",
     "validate": "dtapp.check",
     "PlanConfig": "dtapp.config",
+    "Controller": "dtapp.controller",
+    "ControllerConfig": "dtapp.controller",
+    "Decision": "dtapp.controller",
+    "replay": "dtapp.controller.replay",
     "DtappError": "dtapp.errors",
+    "EventsError": "dtapp.errors",
     "ScenarioError": "dtapp.errors",
     "SolutionError": "dtapp.errors",
     "load_scenario": "dtapp.formats",
@@ -59,7 +66,11 @@ _HOMES: dict[str, str] = {
 """Each public name -> the module that defines it."""
 
 __all__ = [
+    "Controller",
+    "ControllerConfig",
+    "Decision",
     "DtappError",
+    "EventsError",
     "Fleet",
     "Grid",
     "NoFlyZone",
@@ -79,6 +90,7 @@ __all__ = [
     "parse_scenario",
     "parse_solution",
     "plan",
+    "replay",
     "save_scenario",
     "save_solution",
     "scenario_to_json",

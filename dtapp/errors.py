@@ -20,3 +20,11 @@ class SolutionError(DtappError, ValueError):
 
     Only the file's form is judged here; whether its plan is valid is the validator's job.
     """
+
+
+class EventsError(DtappError, ValueError):
+    """A request stream (``dtapp-events/1``) line that cannot be read or breaks its rules.
+
+    The message starts with the line number, then the JSON path, e.g.
+    ``line 7: uav.t_init: must be >= t (120.5), got 100``.
+    """

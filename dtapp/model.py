@@ -9,7 +9,7 @@ Nothing here checks input: :mod:`dtapp.formats` builds these only from checked d
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, Literal
@@ -145,6 +145,46 @@ class Fleet:
 
     def mission(self, i: int) -> Mission:
         return "outbound" if bool(self.outbound[i]) else "roundtrip"
+
+    def take(self, rows: Sequence[int]) -> Fleet:
+        """The UAVs of ``rows``, in that order."""
+        idx = np.asarray(rows, dtype=np.int64)
+        ext = tuple(self.extensions[i] for i in rows) if self.extensions else ()
+        return Fleet(
+            ids=tuple(self.ids[i] for i in rows),
+            hub=self.hub[idx],
+            delivery=self.delivery[idx],
+            t_init=self.t_init[idx],
+            speed=self.speed[idx],
+            radius=self.radius[idx],
+            wait=self.wait[idx],
+            deadline=self.deadline[idx],
+            endurance=self.endurance[idx],
+            outbound=self.outbound[idx],
+            extensions=ext,
+        )
+
+    @staticmethod
+    def concat(parts: Sequence[Fleet]) -> Fleet:
+        """The UAVs of ``parts``, one after the other."""
+        if not parts:
+            return Fleet.empty()
+        extended = any(p.extensions for p in parts)
+        return Fleet(
+            ids=tuple(uav for p in parts for uav in p.ids),
+            hub=np.concatenate([p.hub for p in parts]).reshape(-1, 3),
+            delivery=np.concatenate([p.delivery for p in parts]).reshape(-1, 3),
+            t_init=np.concatenate([p.t_init for p in parts]),
+            speed=np.concatenate([p.speed for p in parts]),
+            radius=np.concatenate([p.radius for p in parts]),
+            wait=np.concatenate([p.wait for p in parts]),
+            deadline=np.concatenate([p.deadline for p in parts]),
+            endurance=np.concatenate([p.endurance for p in parts]),
+            outbound=np.concatenate([p.outbound for p in parts]),
+            extensions=tuple(e for p in parts for e in (p.extensions or ({},) * len(p)))
+            if extended
+            else (),
+        )
 
     @staticmethod
     def empty() -> Fleet:

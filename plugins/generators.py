@@ -38,9 +38,18 @@ from dtapp.hookspecs import hookimpl
 from dtapp.registry import Registry
 
 from .generator_city import CityConfig, CityGenerator
+from .generator_day import DayConfig, DayGenerator
 from .generator_mcs import McsConfig, McsGenerator
 
-__all__ = ["CityConfig", "CityGenerator", "McsConfig", "McsGenerator", "dtapp_register_generators"]
+__all__ = [
+    "CityConfig",
+    "CityGenerator",
+    "DayConfig",
+    "DayGenerator",
+    "McsConfig",
+    "McsGenerator",
+    "dtapp_register_generators",
+]
 
 
 @hookimpl
@@ -54,4 +63,9 @@ def dtapp_register_generators(registry: Registry) -> None:
         "city",
         CityGenerator,
         "city-scale map of the paper's Experiment 4: 400x400x25, three hubs, buildings",
+    )
+    registry.add(
+        "day",
+        DayGenerator,
+        "a day of requests, NFZ announcements and cancels (dtapp-events/1) on the city map",
     )

@@ -2,7 +2,7 @@
 
 The layers, bottom to top: the kernels; the shared data (model, errors, config, plugin
 registry, tolerances); the formats; the single-agent search and the validator; the
-multi-agent solvers; the viewer, imports and exports; the command line.
+multi-agent solvers; the controller; the viewer, imports and exports; the command line.
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("dtapp.formats",),
     ("dtapp.search", "dtapp.check"),
     ("dtapp.solve",),
+    ("dtapp.controller",),
     ("dtapp.viewer", "dtapp.imports", "dtapp.exports"),
     (
         "dtapp.cli",
@@ -47,6 +48,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "dtapp.viewer.command",
         "dtapp.imports.command",
         "dtapp.exports.command",
+        "dtapp.controller.command",
     ),
 )
 """Module-name prefixes by layer, bottom first; the longest matching prefix decides (the

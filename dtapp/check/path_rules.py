@@ -191,6 +191,7 @@ def _nfz_violations(
                     f"[{float(starts[k])!r}, {float(ends[k])!r}]",
                     float(max(starts[k], zone.t_start)),
                     _voxel(cells[k]),
+                    zone=zone.id,
                 )
             )
     return out

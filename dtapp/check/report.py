@@ -35,6 +35,8 @@ class Violation:
     message: str
     time: float | None = None
     voxel: tuple[int, int, int] | None = None
+    zone: str | None = field(default=None, compare=False)
+    """The no-fly zone an ``nfz`` violation is about."""
 
     def to_json(self) -> dict[str, Any]:
         return {

@@ -14,6 +14,9 @@ It never trusts the planner: every rule is recomputed from the scenario and the 
   the UAV's own hub and delivery exempt.
 - ``separation`` (rule 5): continuous-time closest approach over the half-open airborne
   intervals, by the fleet conflict kernel (:mod:`dtapp.kernels.conflicts`).
+- contingent operations (the ``x-contingent`` record of a controller's airspace,
+  :mod:`dtapp.check.contingent`): a listed UAV's rule-4 breach of the zone its reason names
+  is a warning, not a violation; any other breach still counts.
 - ``claims``: one path per known UAV, ``status`` / ``rejected`` / ``reasons`` consistent with
   the plan, and ``stats.conflicts`` / ``stats.flowtime`` true when present.
 
@@ -26,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dtapp.check.contingent import CONTINGENT_KEY, contingent_map, contingent_zone
 from dtapp.check.path_rules import path_violations
 from dtapp.check.report import RULES, ConflictChecker, ValidationReport, Violation, claim, summary
 from dtapp.formats.tolerances import SEPARATION_TOL, TIME_TOL
@@ -53,8 +57,20 @@ def validate(
         else:
             chosen[row] = path
     rows = sorted(chosen)
+    contingent, malformed = contingent_map(solution.extensions)
+    if malformed:
+        violations.append(claim(malformed))
+    warnings = []
     for row in rows:
-        violations.extend(path_violations(scenario, row, chosen[row]))
+        for violation in path_violations(scenario, row, chosen[row]):
+            reason = contingent.get(fleet.ids[row])
+            if violation.rule == "nfz" and reason and contingent_zone(reason) == violation.zone:
+                warnings.append(f"contingent {fleet.ids[row]!r}: {violation.message}")
+            else:
+                violations.append(violation)
+    for uav in contingent:
+        if uav not in fleet.index or fleet.index[uav] not in chosen:
+            violations.append(claim(f"{CONTINGENT_KEY} names {uav!r}, which has no path", uav))
 
     segments = fleet_segments([chosen[r] for r in rows], rows, scenario.grid.voxel_size)
     pairs = checker(segments, fleet.radius, scenario.safety_buffer, SEPARATION_TOL)
@@ -75,7 +91,6 @@ def validate(
     lower = float(lower_bound_times(fleet, vs)[list(times)].sum()) if times else 0.0
     violations.extend(_claim_violations(scenario, solution, chosen, len(pairs), flowtime))
     delays = np.array([t[0] - fleet.t_init[r] for r, t in times.items()], dtype=np.float64)
-    warnings = []
     if solution.scenario and scenario.name and solution.scenario != scenario.name:
         warnings.append(f"solution is for scenario {solution.scenario!r}, not {scenario.name!r}")
     order = {rule: k for k, rule in enumerate(RULES)}

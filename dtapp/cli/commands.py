@@ -73,6 +73,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     generator = default_parts()["generator"].create(args.generator)
     fields = {f.name: getattr(args, f.name) for f in dataclasses.fields(generator.config_type)}
     base = load_scenario(args.map) if getattr(args, "map", None) else None
+    if hasattr(generator, "generate_day"):
+        return _generate_day(args, generator, fields, base)
     try:
         config = generator.config_type(**fields)
         scenario = (
@@ -89,54 +91,41 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _generate_day(
+    args: argparse.Namespace, generator: Any, fields: dict[str, Any], base: Any
+) -> int:
+    """``dtapp generate day``: a request stream, and with ``--map-out`` its map."""
+    from dtapp.formats import scenario_to_json
+    from dtapp.formats.atomic import write_text_atomic
+    from dtapp.formats.events import events_text
+
+    if isinstance(fields.get("lead"), list):
+        fields["lead"] = tuple(fields["lead"])
+    try:
+        config = generator.config_type(**fields)
+        the_map, events = generator.generate_day(config, base)
+    except ValueError as err:
+        raise DtappError(str(err)) from None
+    text = events_text(the_map.name, events)
+    if args.map_out:
+        write_text_atomic(args.map_out, jsontext.dumps(scenario_to_json(the_map)))
+    if args.output == "-":
+        sys.stdout.write(text)
+    else:
+        write_text_atomic(args.output, text)
+        print(f"wrote {args.output}: {len(events)} events on {the_map.name}", file=sys.stderr)
+    return EXIT_OK
+
+
 def _cmd_plan(args: argparse.Namespace) -> int:
+    from dtapp.cli.planflags import plan_config
     from dtapp.cli.progress import RichProgress
-    from dtapp.config import PlanConfig
     from dtapp.formats import load_scenario, load_solution, solution_to_json
     from dtapp.formats.atomic import write_text_atomic
-    from dtapp.plugin_manager import default_parts
     from dtapp.solve.planning import plan
 
     scenario = example_scenario(args.example) if args.example else load_scenario(args.scenario)
-    parts = default_parts()
-    for flag, kind in (
-        ("solver", "solver"),
-        ("planner", "planner"),
-        ("pruning", "pruning"),
-        ("neighbourhood", "neighbourhood"),
-    ):
-        name = getattr(args, flag)
-        if name not in parts[kind]:
-            known = ", ".join(parts[kind].names())
-            raise DtappError(f"--{flag}: unknown {kind} {name!r} (known: {known})")
-    try:
-        config = PlanConfig(
-            solver=args.solver,
-            planner=args.planner,
-            pruning=args.pruning,
-            heuristic=args.heuristic,
-            landmarks=args.landmarks,
-            neighbourhood=args.neighbourhood,
-            neighbourhood_size=args.neighbourhood_size,
-            acceptance=args.acceptance,
-            handover_clashes=args.handover_clashes,
-            priority=args.priority,
-            repair_expansions=args.repair_expansions,
-            window_takeoff=args.window_takeoff == "on",
-            blocked_arrivals=args.blocked_arrivals == "on",
-            interleave_handovers=args.interleave_handovers == "on",
-            time_limit=args.time_limit,
-            improve=args.improve,
-            seed=args.seed,
-            max_iterations=args.max_iterations,
-            heuristic_weight=args.heuristic_weight,
-            max_traffic_wait=args.max_traffic_wait,
-            batch_window=args.batch_window,
-            focal_weight=args.focal_weight,
-            max_nodes=args.max_nodes,
-        )
-    except ValueError as err:
-        raise DtappError(str(err)) from None
+    config = plan_config(args)
     with RichProgress(len(scenario.fleet), quiet=args.quiet) as progress:
         solution = plan(scenario, config, progress)
     write_text_atomic(args.output, jsontext.dumps(solution_to_json(solution)))
@@ -195,5 +184,6 @@ COMMANDS = {
     "show": _delegate,
     "import": _delegate,
     "export": _delegate,
+    "replay": _delegate,
     "plugins": _cmd_plugins,
 }

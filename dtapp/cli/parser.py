@@ -12,6 +12,7 @@ from typing import Any, NoReturn
 from dtapp.cli import argtypes
 from dtapp.cli.examples import EXAMPLES
 from dtapp.cli.exits import EXIT_USAGE
+from dtapp.cli.planflags import add_plan_flags
 
 
 class _Parser(argparse.ArgumentParser):
@@ -22,7 +23,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from dtapp.config import PlanConfig
     from dtapp.plugin_manager import default_parts
 
     parts = default_parts()
@@ -61,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
                 "--map",
                 help="fill this scenario's map (grid, obstacles, no-fly zones) with the fleet",
             )
+        if hasattr(generator, "generate_day"):
+            g.add_argument("--map", help="the day's map (a scenario; its UAVs are ignored)")
+            g.add_argument("--map-out", help="also write the day's map (a scenario with no UAVs)")
         g.add_argument("-o", "--output", required=True, help="output file ('-' for stdout)")
 
     plan = sub.add_parser("plan", help="plan every UAV's 4D roundtrip")
@@ -68,118 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     source.add_argument("scenario", nargs="?", help="dtapp-scenario/1 JSON file")
     source.add_argument("--example", choices=EXAMPLES, help="plan a built-in example scenario")
     plan.add_argument("-o", "--output", required=True, help="solution file to write")
-    plan.add_argument(
-        "--solver", default="dtapp-iicr", help="multi-agent solver: dtapp-iicr, pp, cbs, ecbs"
-    )
-    plan.add_argument("--planner", default="sfipp-st", help="single-agent planner")
-    plan.add_argument("--pruning", default=PlanConfig.pruning, help="neighbour pruning rule")
-    plan.add_argument(
-        "--neighbourhood", default=PlanConfig.neighbourhood, help="LNS neighbourhood heuristic"
-    )
-    plan.add_argument("--neighbourhood-size", type=argtypes.positive_int, default=10, help="LNS N")
-    plan.add_argument(
-        "--time-limit", type=argtypes.positive, default=300.0, help="seconds (default 300)"
-    )
-    plan.add_argument(
-        "--improve",
-        type=argtypes.non_negative,
-        default=PlanConfig.improve,
-        help="seconds of flowtime improvement after the first conflict-free plan "
-        "(default 0: stop there, as the paper)",
-    )
-    plan.add_argument("--seed", type=argtypes.non_negative_int, default=0, help="random seed")
-    plan.add_argument(
-        "--max-iterations", type=argtypes.non_negative_int, default=None, help="LNS cap"
-    )
-    plan.add_argument(
-        "--repair-expansions",
-        type=argtypes.non_negative_int,
-        default=PlanConfig.repair_expansions,
-        help="expansions a UAV's search may take in an LNS repair before the UAV keeps its "
-        "old path (0: no cap)",
-    )
-    plan.add_argument(
-        "--heuristic", choices=["octile", "euclidean"], default="octile", help="leg heuristic"
-    )
-    plan.add_argument(
-        "--landmarks",
-        choices=["auto", "off"],
-        default=PlanConfig.landmarks,
-        help="hub distance fields as ALT landmarks: auto (when <= 7 distinct hubs) or off",
-    )
-    plan.add_argument(
-        "--heuristic-weight",
-        type=float,
-        default=PlanConfig.heuristic_weight,
-        help="w >= 1 in the leg search's order (c, g + w h); 1: the paper's order",
-    )
-    plan.add_argument(
-        "--max-traffic-wait",
-        type=float,
-        default=PlanConfig.max_traffic_wait,
-        help="longest wait for traffic before one move, s (0: the paper's waits only)",
-    )
-    plan.add_argument(
-        "--batch-window",
-        type=argtypes.positive_or_inf,
-        default=None,
-        help="cbs/ecbs: seconds of t_init per batch (default 60; inf: one batch)",
-    )
-    plan.add_argument(
-        "--focal-weight",
-        type=float,
-        default=PlanConfig.focal_weight,
-        help="ecbs: suboptimality bound W >= 1 of both levels (default 1.2)",
-    )
-    plan.add_argument(
-        "--max-nodes",
-        type=argtypes.positive_int,
-        default=PlanConfig.max_nodes,
-        help="cbs/ecbs: constraint-tree nodes expanded per batch before it fails",
-    )
-    plan.add_argument(
-        "--acceptance",
-        choices=["fewer-pairs", "all-planned", "conflict-free"],
-        default="fewer-pairs",
-        help="when an LNS repair is kept (default fewer-pairs)",
-    )
-    plan.add_argument(
-        "--priority",
-        choices=["auto", "deadline", "t-init"],
-        default=PlanConfig.priority,
-        help="planning order: earliest deadline first, by start time (the paper), or auto "
-        "(default: by start time where hubs are shared, else by deadline)",
-    )
-    plan.add_argument(
-        "--window-takeoff",
-        choices=["on", "off"],
-        default="on",
-        help="delay a take-off to the delivery's first clear window when traffic there "
-        "blocks the earliest arrival, or to the hub's next clear window when it would take "
-        "off into traffic (default on; off: the paper)",
-    )
-    plan.add_argument(
-        "--blocked-arrivals",
-        choices=["on", "off"],
-        default="on",
-        help="order conflict-free states no earlier than the goal's first instant at which "
-        "a conflict-free arrival is possible (default on; off: the paper's order)",
-    )
-    plan.add_argument(
-        "--interleave-handovers",
-        choices=["on", "off"],
-        default="on",
-        help="in a repair led by two neighbouring handovers (--neighbourhood handovers), "
-        "plan the second between the first's handover and its return (default on; off: "
-        "each roundtrip whole)",
-    )
-    plan.add_argument(
-        "--handover-clashes",
-        choices=["reject", "plan"],
-        default=PlanConfig.handover_clashes,
-        help="pairs of UAVs whose handovers provably cannot both be served: reject the later "
-        "one (default) or plan both anyway (the paper)",
-    )
+    add_plan_flags(plan)
     plan.add_argument(
         "--check",
         action="store_true",
@@ -227,6 +119,12 @@ DELEGATED = (
     ("show", "dtapp.viewer.command", "draw a scenario and its plan: interactive HTML or a PNG"),
     ("import", "dtapp.imports.command", "turn a real map into a scenario with no UAVs"),
     ("export", "dtapp.exports.command", "write a plan for UTM services and simulators"),
+    (
+        "replay",
+        "dtapp.controller.command",
+        "replay a request stream (dtapp-events/1) through the controller, deciding each "
+        "request against the flights approved before it",
+    ),
 )
 
 
@@ -265,7 +163,18 @@ def _add_config_flags(parser: argparse.ArgumentParser, config_type: type[Any]) -
         kind = hints[f.name]
         default = f.default
         help_text = f.metadata.get("help", "")
-        if typing.get_origin(kind) is typing.Literal:
+        if typing.get_origin(kind) is tuple:
+            items = typing.get_args(kind)
+            parser.add_argument(
+                flag,
+                dest=f.name,
+                type=items[0],
+                nargs=len(items),
+                metavar=tuple(f.metadata.get("metavar", "").split()) or None,
+                default=default,
+                help=f"{help_text} (default {' '.join(str(v) for v in default)})",  # type: ignore[union-attr]
+            )
+        elif typing.get_origin(kind) is typing.Literal:
             choices = list(typing.get_args(kind))
             parser.add_argument(flag, dest=f.name, choices=choices, default=default, help=help_text)
         elif kind is bool:

@@ -23,6 +23,11 @@ class StderrBars:
         self.quiet = quiet
         self._bar = Progress(*columns, console=Console(stderr=True), disable=quiet)
 
+    @property
+    def bar(self) -> Progress:
+        """The rich display, to add and update its tasks."""
+        return self._bar
+
     def __enter__(self) -> Self:
         self._bar.__enter__()
         return self

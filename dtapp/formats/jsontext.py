@@ -124,3 +124,8 @@ def _scalar(value: Any) -> str:
     if isinstance(value, str):
         return encode_basestring_ascii(value)
     return json.dumps(value)
+
+
+def dumps_line(value: Any) -> str:
+    """Deterministic JSON on one line (JSON Lines; full double precision), no newline."""
+    return json.dumps(value, allow_nan=False)

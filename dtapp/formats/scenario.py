@@ -173,22 +173,54 @@ def _no_fly_zones(r: Reader, value: Any, shape: tuple[int, int, int]) -> tuple[N
     seen: dict[str, int] = {}
     for k, item in enumerate(r.lst(value, "no_fly_zones")):
         path = join("no_fly_zones", k)
-        o = r.obj(item, path, required=("id", "t_start", "t_end"), optional=("voxels", "boxes"))
-        zone_id = r.string(o["id"], join(path, "id"), nonempty=True)
-        if zone_id in seen:
+        zone = _no_fly_zone(r, item, path, shape)
+        if zone.id in seen:
             raise r.fail(
-                join(path, "id"), f"duplicate id {zone_id!r} (also no_fly_zones[{seen[zone_id]}])"
+                join(path, "id"), f"duplicate id {zone.id!r} (also no_fly_zones[{seen[zone.id]}])"
             )
-        seen[zone_id] = k
-        t_start = r.number(o["t_start"], join(path, "t_start"), ge=0.0)
-        t_end = r.number(o["t_end"], join(path, "t_end"), ge=t_start)
-        region = _voxel_set(r, o, path, shape, ("id", "t_start", "t_end"))
-        zones.append(NoFlyZone(zone_id, region, t_start, t_end, extensions=region.extensions))
+        seen[zone.id] = k
+        zones.append(zone)
     return tuple(zones)
+
+
+def _no_fly_zone(r: Reader, item: Any, path: str, shape: tuple[int, int, int]) -> NoFlyZone:
+    o = r.obj(item, path, required=("id", "t_start", "t_end"), optional=("voxels", "boxes"))
+    zone_id = r.string(o["id"], join(path, "id"), nonempty=True)
+    t_start = r.number(o["t_start"], join(path, "t_start"), ge=0.0)
+    t_end = r.number(o["t_end"], join(path, "t_end"), ge=t_start)
+    region = _voxel_set(r, o, path, shape, ("id", "t_start", "t_end"))
+    return NoFlyZone(zone_id, region, t_start, t_end, extensions=region.extensions)
+
+
+def parse_no_fly_zone(
+    item: Any, path: str, shape: tuple[int, int, int], error: type[Exception] = ScenarioError
+) -> NoFlyZone:
+    """One no-fly-zone object of ``dtapp-scenario/1`` at JSON path ``path`` (a request
+    stream's ``constraint``), checked as in a scenario; errors name ``path``."""
+    return _no_fly_zone(Reader(error), item, path, shape)
+
+
+def parse_uav(
+    item: Any,
+    path: str,
+    grid: Grid,
+    mask: NDArray[np.bool_] | None,
+    error: type[Exception] = ScenarioError,
+) -> Fleet:
+    """One UAV object of ``dtapp-scenario/1`` at JSON path ``path`` (a request stream's
+    ``request``), checked as in a scenario against ``grid`` and the obstacle ``mask``, as a
+    one-row :class:`Fleet`; errors name ``path``."""
+    return _uavs(Reader(error), [item], [path], grid, mask)
 
 
 def _fleet(r: Reader, value: Any, grid: Grid, mask: NDArray[np.bool_] | None) -> Fleet:
     items = r.lst(value, "uavs")
+    return _uavs(r, items, [join("uavs", k) for k in range(len(items))], grid, mask)
+
+
+def _uavs(
+    r: Reader, items: list[Any], paths: list[str], grid: Grid, mask: NDArray[np.bool_] | None
+) -> Fleet:
     n = len(items)
     ids: list[str] = []
     seen: dict[str, int] = {}
@@ -200,7 +232,7 @@ def _fleet(r: Reader, value: Any, grid: Grid, mask: NDArray[np.bool_] | None) ->
     outbound = np.zeros(n, np.bool_)
     extensions = []
     for k, item in enumerate(items):
-        path = join("uavs", k)
+        path = paths[k]
         o = r.obj(
             item,
             path,
@@ -209,7 +241,7 @@ def _fleet(r: Reader, value: Any, grid: Grid, mask: NDArray[np.bool_] | None) ->
         )
         uav = r.string(o["id"], join(path, "id"), nonempty=True)
         if uav in seen:
-            raise r.fail(join(path, "id"), f"duplicate id {uav!r} (also uavs[{seen[uav]}])")
+            raise r.fail(join(path, "id"), f"duplicate id {uav!r} (also {paths[seen[uav]]})")
         seen[uav] = k
         ids.append(uav)
         for key, cells in (("hub", hub), ("delivery", delivery)):
@@ -273,33 +305,43 @@ def scenario_to_json(scenario: Scenario) -> dict[str, Any]:
     out["safety_buffer"] = scenario.safety_buffer
     if not scenario.obstacles.is_empty():
         out["obstacles"] = _voxel_set_json(scenario.obstacles)
-    out["no_fly_zones"] = [
-        {"id": z.id, **_voxel_set_json(z.region), "t_start": z.t_start, "t_end": z.t_end}
-        for z in scenario.no_fly_zones
-    ]
+    out["no_fly_zones"] = [zone_json(z) for z in scenario.no_fly_zones]
     fleet = scenario.fleet
-    uavs = []
-    for i, uav in enumerate(fleet.ids):
-        item: dict[str, Any] = {
-            "id": uav,
-            "hub": fleet.hub[i].tolist(),
-            "delivery": fleet.delivery[i].tolist(),
-            "t_init": float(fleet.t_init[i]),
-            "speed": float(fleet.speed[i]),
-            "radius": float(fleet.radius[i]),
-            "wait": float(fleet.wait[i]),
-            "mission": fleet.mission(i),
-        }
-        if not np.isnan(fleet.deadline[i]):
-            item["deadline"] = float(fleet.deadline[i])
-        if not np.isnan(fleet.endurance[i]):
-            item["endurance"] = float(fleet.endurance[i])
-        if fleet.extensions:
-            item.update(fleet.extensions[i])
-        uavs.append(item)
+    uavs = [scenario_uav_json(fleet, i) for i in range(len(fleet))]
     out["uavs"] = uavs
     out.update(scenario.extensions)
     return out
+
+
+def zone_json(zone: NoFlyZone) -> dict[str, Any]:
+    """One no-fly zone as its ``dtapp-scenario/1`` object."""
+    return {
+        "id": zone.id,
+        **_voxel_set_json(zone.region),
+        "t_start": zone.t_start,
+        "t_end": zone.t_end,
+    }
+
+
+def scenario_uav_json(fleet: Fleet, i: int) -> dict[str, Any]:
+    """UAV ``i`` of ``fleet`` as its ``dtapp-scenario/1`` object (defaults written out)."""
+    item: dict[str, Any] = {
+        "id": fleet.ids[i],
+        "hub": fleet.hub[i].tolist(),
+        "delivery": fleet.delivery[i].tolist(),
+        "t_init": float(fleet.t_init[i]),
+        "speed": float(fleet.speed[i]),
+        "radius": float(fleet.radius[i]),
+        "wait": float(fleet.wait[i]),
+        "mission": fleet.mission(i),
+    }
+    if not np.isnan(fleet.deadline[i]):
+        item["deadline"] = float(fleet.deadline[i])
+    if not np.isnan(fleet.endurance[i]):
+        item["endurance"] = float(fleet.endurance[i])
+    if fleet.extensions:
+        item.update(fleet.extensions[i])
+    return item
 
 
 def _voxel_set_json(region: VoxelSet) -> dict[str, Any]:

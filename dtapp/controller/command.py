@@ -1,0 +1,99 @@
+"""``dtapp replay MAP EVENTS --out DIR``: a request stream through the controller
+(:mod:`dtapp.controller.replay`), with its progress on stderr."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from dtapp.cli import argtypes
+from dtapp.cli.exits import EXIT_INTERRUPTED, EXIT_OK
+from dtapp.cli.planflags import add_plan_flags, plan_config
+
+BATCH_DEFAULTS = ("max_iterations", "neighbourhood_size", "repair_expansions", "heuristic_weight")
+"""The planner flags whose defaults are the controller's (:mod:`dtapp.controller.config`)."""
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    from dtapp.controller.config import DEFAULT_BATCH_WINDOW, ControllerConfig
+
+    planner = ControllerConfig().plan
+    parser.add_argument("map", help="the map: a dtapp-scenario/1 file with no UAVs")
+    parser.add_argument("events", help="the request stream: a dtapp-events/1 file")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument(
+        "--batch-window",
+        type=argtypes.non_negative,
+        default=DEFAULT_BATCH_WINDOW,
+        help=f"seconds per batch of requests (default {DEFAULT_BATCH_WINDOW:g}; 0: each "
+        "request decided alone as it arrives)",
+    )
+    parser.add_argument(
+        "--max-expansions",
+        type=argtypes.positive_int,
+        default=ControllerConfig.max_expansions,
+        help="expansions one leg search may take before its request is rejected",
+    )
+    add_plan_flags(
+        parser,
+        batch_solvers=False,
+        time_limit=(
+            math.inf,
+            "wall-clock seconds per batch (default none: decisions then "
+            "depend on the stream and seed alone)",
+        ),
+        defaults={name: getattr(planner, name) for name in BATCH_DEFAULTS},
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.progress import TextColumn, TimeElapsedColumn
+
+    from dtapp.cli.progress import StderrBars
+    from dtapp.controller.config import ControllerConfig
+    from dtapp.controller.replay import replay
+    from dtapp.errors import DtappError
+    from dtapp.formats import load_scenario
+    from dtapp.formats.events import open_events
+
+    map_scenario = load_scenario(args.map)
+    try:
+        config = ControllerConfig(
+            batch_window=args.batch_window,
+            plan=plan_config(args),
+            max_expansions=args.max_expansions,
+        )
+    except ValueError as err:
+        raise DtappError(str(err)) from None
+    with StderrBars(
+        TextColumn("{task.description}"), TimeElapsedColumn(), quiet=args.quiet
+    ) as bars:
+        task = bars.bar.add_task("replay", total=None)
+
+        def progress(clock: float, decided: int, accepted: int, received: int) -> None:
+            share = f"{100.0 * accepted / decided:.1f}%" if decided else "-"
+            bars.bar.update(
+                task,
+                description=f"t={_clock(clock)}  {decided}/{received} requests decided, "
+                f"{share} accepted",
+            )
+
+        summary = replay(map_scenario, open_events(args.events), args.out, config, progress)
+    if not args.quiet:
+        latency = summary["decision_latency_s"]
+        print(
+            f"{summary['requests']} requests: {summary['accepted']} accepted, "
+            f"{summary['rejected']} rejected, {summary['cancelled']} cancelled; "
+            f"{summary['replanned']} replanned, {summary['contingent']} contingent; "
+            f"decision latency p50 {latency['p50']:.3f} s, p95 {latency['p95']:.3f} s; "
+            f"{summary['wall_s']:.1f} s; wrote {args.out}",
+            file=sys.stderr,
+        )
+    return EXIT_INTERRUPTED if summary["interrupted"] else EXIT_OK
+
+
+def _clock(seconds: float) -> str:
+    s = int(seconds)
+    return f"{s // 3600:02d}:{s % 3600 // 60:02d}:{s % 60:02d}"

@@ -1,0 +1,86 @@
+"""What every batch of one controller plans with, built once and kept while it holds: the
+map and the no-fly zones announced so far, the safe intervals (rebuilt only when a zone is
+announced), the hubs' landmark fields (rebuilt only when a new hub appears), and the
+planner's parts."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from dtapp.config import PlanConfig
+from dtapp.model import Fleet, NoFlyZone, Scenario
+from dtapp.plugin_manager import Parts, default_parts
+from dtapp.search.landmarks import LandmarkTable, hub_landmarks
+from dtapp.search.legs import SearchOptions, SearchSpace
+from dtapp.search.planner import LegPlanner, search_space
+
+
+class PlanningContext:
+    """The static side of the controller's planning (see the module docstring)."""
+
+    def __init__(
+        self,
+        map_scenario: Scenario,
+        config: PlanConfig,
+        max_expansions: int,
+        parts: Parts | None = None,
+    ) -> None:
+        parts = parts or default_parts()
+        self.map = map_scenario
+        self.config = config
+        self.zones: tuple[NoFlyZone, ...] = tuple(map_scenario.no_fly_zones)
+        self.leg_planner: LegPlanner = parts["planner"].create(config.planner)
+        self.neighbourhood = parts["neighbourhood"].create(config.neighbourhood)
+        self._options = SearchOptions(
+            pruning=parts["pruning"].create(config.pruning),
+            heuristic=config.heuristic,
+            max_traffic_wait=config.max_traffic_wait,
+            heuristic_weight=config.heuristic_weight,
+            window_takeoff=config.window_takeoff,
+            blocked_arrivals=config.blocked_arrivals,
+            max_expansions=max_expansions,
+        )
+        self._mask = map_scenario.obstacle_mask
+        self._space: SearchSpace | None = None
+        self._hubs: set[tuple[int, int, int]] = set()
+        self._landmarks: LandmarkTable | None = None
+
+    def add_zone(self, zone: NoFlyZone) -> None:
+        self.zones = (*self.zones, zone)
+        self._space = None
+
+    def scenario(self, fleet: Fleet) -> Scenario:
+        """The map with every zone announced so far and ``fleet``."""
+        scenario = Scenario(
+            grid=self.map.grid,
+            fleet=fleet,
+            name=self.map.name,
+            safety_buffer=self.map.safety_buffer,
+            obstacles=self.map.obstacles,
+            no_fly_zones=self.zones,
+            time_origin=self.map.time_origin,
+            extensions=self.map.extensions,
+        )
+        scenario.__dict__["obstacle_mask"] = self._mask  # the cached_property, shared
+        return scenario
+
+    def space(self, scenario: Scenario) -> SearchSpace:
+        """The search space of the current zones (``scenario`` must carry them)."""
+        if self._space is None:
+            self._space = search_space(scenario)
+        return self._space
+
+    def options(self, hubs: np.ndarray) -> SearchOptions:
+        """The search options, with the landmark fields of every hub seen so far (when
+        ``landmarks`` is on and they are few enough)."""
+        if self.config.landmarks != "auto":
+            return self._options
+        new = {(int(h[0]), int(h[1]), int(h[2])) for h in np.asarray(hubs).reshape(-1, 3)}
+        if not new <= self._hubs:
+            self._hubs |= new
+            cells = np.array(sorted(self._hubs), np.int64)
+            corner = self.map.grid.corner_cutting
+            self._landmarks = hub_landmarks(~self._mask, cells, corner)
+        return replace(self._options, landmarks=self._landmarks)

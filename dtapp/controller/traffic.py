@@ -1,0 +1,153 @@
+"""The approved flights in the air (or still to fly), kept for planning between batches.
+
+Each live operation holds a *slot*: its row in a fleet table of fixed capacity and in one
+:class:`~dtapp.kernels.traffic.TrafficIndex` that lives as long as the controller. A batch
+plans its new UAVs in free slots of that same table and index, so nothing is rebuilt per
+batch: a flight's segments go in once, when it is approved (or replanned), and out once,
+when it lands or is cancelled. Free slots are reused lowest first, so the table's size
+follows the traffic in the air, not the day's length. When every slot is taken the
+capacity doubles and the index is rebuilt once.
+"""
+
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+
+from dtapp.kernels.conflicts import Segments
+from dtapp.kernels.traffic import TrafficIndex
+from dtapp.model import Fleet, UavPath
+from dtapp.segments import path_segments
+
+INITIAL_CAPACITY = 512
+
+
+class LiveTraffic:
+    """The slot table and its traffic index (see the module docstring)."""
+
+    def __init__(self, safety_buffer: float, voxel_size: float, capacity: int = INITIAL_CAPACITY):
+        self.safety_buffer = float(safety_buffer)
+        self.voxel_size = float(voxel_size)
+        self.paths: dict[int, UavPath] = {}
+        """The approved path of each slot that has one."""
+        self._segments: dict[int, Segments] = {}
+        self._allocate(capacity)
+
+    def _allocate(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.ids: list[str] = [""] * capacity
+        self.hub = np.zeros((capacity, 3), np.int64)
+        self.delivery = np.ones((capacity, 3), np.int64)
+        self.t_init = np.full(capacity, np.inf)
+        self.speed = np.ones(capacity)
+        self.radius = np.zeros(capacity)
+        self.wait = np.zeros(capacity)
+        self.deadline = np.full(capacity, np.nan)
+        self.endurance = np.full(capacity, np.nan)
+        self.outbound = np.zeros(capacity, np.bool_)
+        self.index = TrafficIndex(self.radius, self.safety_buffer)
+        self._free = list(range(capacity))
+
+    def take(self, uav: Fleet, t_init: float | None = None) -> int:
+        """A free slot for the one-row fleet ``uav`` (planned from ``t_init`` if given)."""
+        if not self._free:
+            self._grow()
+        slot = heapq.heappop(self._free)
+        self.ids[slot] = uav.ids[0]
+        self.hub[slot], self.delivery[slot] = uav.hub[0], uav.delivery[0]
+        self.t_init[slot] = float(uav.t_init[0]) if t_init is None else t_init
+        for column in ("speed", "radius", "wait", "deadline", "endurance", "outbound"):
+            getattr(self, column)[slot] = getattr(uav, column)[0]
+        return slot
+
+    def set_t_init(self, slot: int, t_init: float) -> None:
+        self.t_init[slot] = t_init
+
+    def put(self, slot: int, path: UavPath, indexed: bool = False) -> None:
+        """``path`` as slot ``slot``'s approved path, in the traffic (``indexed``: the
+        batch's planning put it in the index already)."""
+        segments = path_segments(path, slot, self.voxel_size)
+        self.paths[slot] = path
+        self._segments[slot] = segments
+        if not indexed:
+            self.index.insert(slot, segments)
+
+    def clear(self, slot: int) -> None:
+        """Slot ``slot``'s path out of the traffic (the slot stays taken)."""
+        self.paths.pop(slot, None)
+        self._segments.pop(slot, None)
+        self.index.remove(slot)
+
+    def free(self, slot: int) -> None:
+        self.clear(slot)
+        self.ids[slot] = ""
+        self.t_init[slot] = np.inf
+        self.radius[slot] = 0.0
+        heapq.heappush(self._free, slot)
+
+    def fleet(self) -> Fleet:
+        """The table as a fleet (empty slots are placeholders no search ever plans)."""
+        return Fleet(
+            ids=tuple(self.ids),
+            hub=self.hub,
+            delivery=self.delivery,
+            t_init=self.t_init,
+            speed=self.speed,
+            radius=self.radius,
+            wait=self.wait,
+            deadline=self.deadline,
+            endurance=self.endurance,
+            outbound=self.outbound,
+        )
+
+    def segments(self, after: float) -> Segments:
+        """Every path's segments that end after ``after``, labelled with their slots."""
+        parts = [self._segments[s] for s in sorted(self._segments) if len(self._segments[s])]
+        if not parts:
+            return Segments.empty()
+        uav = np.concatenate([p.uav for p in parts])
+        t0 = np.concatenate([p.t0 for p in parts])
+        t1 = np.concatenate([p.t1 for p in parts])
+        p0 = np.concatenate([p.p0 for p in parts])
+        p1 = np.concatenate([p.p1 for p in parts])
+        keep = t1 > after
+        return Segments(uav[keep], t0[keep], t1[keep], p0[keep], p1[keep])
+
+    def _grow(self) -> None:
+        old = (
+            self.ids,
+            self.hub,
+            self.delivery,
+            self.t_init,
+            self.speed,
+            self.radius,
+            self.wait,
+            self.deadline,
+            self.endurance,
+            self.outbound,
+        )
+        paths = dict(self.paths)
+        n = self.capacity
+        self._allocate(2 * n)
+        self.ids[:n] = old[0]
+        for column, values in zip(
+            (
+                "hub",
+                "delivery",
+                "t_init",
+                "speed",
+                "radius",
+                "wait",
+                "deadline",
+                "endurance",
+                "outbound",
+            ),
+            old[1:],
+            strict=True,
+        ):
+            getattr(self, column)[:n] = values
+        self._free = list(range(n, 2 * n))
+        self.paths, self._segments = {}, {}
+        for slot, path in sorted(paths.items()):
+            self.put(slot, path)

@@ -1,0 +1,236 @@
+"""The controller on hand-written streams (FORMATS.md, "Request streams"): each case's
+decisions, and the rules C1-C4 checked by a second reading of the format on every one."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+import pytest
+
+from dtapp import parse_scenario, validate
+from dtapp.controller import Controller, ControllerConfig
+from dtapp.errors import EventsError
+from tests import builders as b
+from tests.controller_rules import check_rules
+
+CORRIDOR = dict(shape=(12, 1, 1))
+"""A one-voxel corridor: two UAVs can neither pass nor cross in it."""
+
+
+def _map(**top: Any) -> Any:
+    return parse_scenario(b.scenario([], **top))
+
+
+def _request(
+    t: float, uav_id: str, hub: tuple[int, int, int], delivery: tuple[int, int, int], **fields: Any
+) -> dict[str, Any]:
+    item = b.uav(uav_id, hub, delivery, radius=0.4, **fields)
+    return {"t": t, "type": "request", "uav": item}
+
+
+def _zone(t: float, zone_id: str, box: list[int], start: float, end: float) -> dict[str, Any]:
+    return {
+        "t": t,
+        "type": "constraint",
+        "nfz": {"id": zone_id, "boxes": [box], "t_start": start, "t_end": end},
+    }
+
+
+def _run(
+    the_map: Any, events: list[dict[str, Any]], config: ControllerConfig | None = None
+) -> tuple[Controller, list[dict[str, Any]]]:
+    controller = Controller(the_map, config)
+    lines = [json.dumps({"format": "dtapp-events/1", "map": "tiny"})] + [
+        json.dumps(e) for e in events
+    ]
+    out = []
+    for k, event in enumerate(events):
+        out += controller.submit(event, k + 2)
+    out += controller.finish()
+    rows = [d.to_json() for d in out]
+    problems = check_rules(lines, rows, controller.airspace())
+    assert problems == []
+    return controller, rows
+
+
+def _one(rows: list[dict[str, Any]], uid: str, event: str) -> dict[str, Any]:
+    found = [r for r in rows if r["id"] == uid and r["event"] == event]
+    assert len(found) == 1, (uid, event, rows)
+    return found[0]
+
+
+def _leaves_delivery(path: list[list[float]], delivery: tuple[int, int, int]) -> float:
+    at = [k for k, r in enumerate(path) if tuple(int(v) for v in r[:3]) == delivery]
+    k = at[0]
+    while k + 1 < len(path) and tuple(int(v) for v in path[k + 1][:3]) == delivery:
+        k += 1
+    return float(path[k][3])
+
+
+def test_a_request_fits_only_after_an_approved_flight_passes() -> None:
+    the_map = _map(**CORRIDOR)
+    events = [
+        _request(0.5, "a", (0, 0, 0), (11, 0, 0)),
+        _request(12.0, "b", (11, 0, 0), (0, 0, 0), t_init=13.0),
+    ]
+    _, rows = _run(the_map, events)
+    a = _one(rows, "a", "accepted")
+    bee = _one(rows, "b", "accepted")
+    assert a["t"] == 10.0 and bee["t"] == 20.0
+    assert a["path"][0][3] == 10.0  # a left when it was approved
+    handover_end = _leaves_delivery(a["path"], (11, 0, 0))
+    assert bee["path"][0][3] >= handover_end  # b waited on the ground for a to leave
+    assert not [r for r in rows if r["event"] == "replanned"]  # a was not moved for b
+
+
+def test_two_requests_of_one_batch_are_repaired_against_each_other() -> None:
+    # p and q swap ends of a corridor with a bay at x = 3, both from t = 15. p (the earlier
+    # deadline, planned first) takes the straight line and arrives at 23; q then cannot
+    # reach the bay before p passes it, and waiting on the ground for p lands it at 31,
+    # after its deadline 27. The repair plans q first: q straight (23), p waits in the bay
+    # and arrives by its deadline.
+    the_map = _map(shape=(9, 2, 1), obstacles={"boxes": [[0, 1, 0, 3, 2, 1], [4, 1, 0, 9, 2, 1]]})
+    common = dict(t_init=15.0, wait=0.0, mission="outbound")
+    events = [
+        _request(1.0, "p", (0, 0, 0), (8, 0, 0), deadline=26.0, **common),
+        _request(2.0, "q", (8, 0, 0), (0, 0, 0), deadline=27.0, **common),
+    ]
+    controller, rows = _run(the_map, events)
+    p, q = _one(rows, "p", "accepted"), _one(rows, "q", "accepted")
+    assert controller.counts["iterations"] >= 1
+    assert q["path"][-1][3] == pytest.approx(23.0)
+    assert [3, 1, 0] in [r[:3] for r in p["path"]]
+    assert 23.0 < p["path"][-1][3] <= 26.0
+
+
+def test_an_nfz_over_an_approved_route_before_take_off_replans_it_whole() -> None:
+    the_map = _map(shape=(12, 3, 1))
+    events = [
+        _request(0.5, "a", (0, 1, 0), (11, 1, 0), t_init=100.0),
+        _zone(20.0, "tfr", [5, 0, 0, 7, 2, 1], 20.0, 1000.0),
+    ]
+    _, rows = _run(the_map, events)
+    new = _one(rows, "a", "replanned")
+    assert new["version"] == 2 and new["t"] == 20.0
+    assert new["path"][0][3] >= 100.0
+    assert all(not (5 <= r[0] < 7 and r[1] < 2) for r in new["path"])
+
+
+def test_an_nfz_over_an_airborne_flight_replans_it_from_where_it_is() -> None:
+    the_map = _map(shape=(12, 3, 1))
+    events = [
+        _request(0.5, "a", (0, 1, 0), (11, 1, 0), t_init=1.0),
+        _zone(12.5, "tfr", [6, 0, 0, 8, 2, 1], 12.5, 1000.0),
+    ]
+    _, rows = _run(the_map, events)
+    old = _one(rows, "a", "accepted")["path"]
+    new = _one(rows, "a", "replanned")["path"]
+    assert old[0][3] == 10.0
+    # it was between x=2 (t=12) and x=3 (t=13): that move stands, the rest is new
+    kept = [r for r in old if r[3] <= 13.0]
+    assert new[: len(kept)] == kept
+    assert new != old
+
+
+def test_an_nfz_that_leaves_no_way_out_makes_the_flight_contingent() -> None:
+    the_map = _map(**CORRIDOR)
+    events = [
+        _request(0.5, "a", (0, 0, 0), (11, 0, 0), t_init=1.0, endurance=60.0),
+        _zone(12.0, "wall", [6, 0, 0, 7, 1, 1], 12.0, 5000.0),
+    ]
+    controller, rows = _run(the_map, events)
+    mark = _one(rows, "a", "contingent")
+    assert mark["reason"].startswith('rule 4: no-fly zone "wall"')
+    scenario, solution = controller.airspace()
+    assert solution.extensions["x-contingent"] == {"a": mark["reason"]}
+    report = validate(scenario, solution)
+    assert report.valid and any("contingent 'a'" in w for w in report.warnings)
+
+
+def test_a_cancel_frees_the_slot_the_next_request_takes() -> None:
+    the_map = _map(**CORRIDOR)
+    first = _request(0.5, "a", (0, 0, 0), (11, 0, 0), t_init=30.0)
+    second = _request(16.0, "b", (11, 0, 0), (0, 0, 0), t_init=17.0)
+    _, kept = _run(the_map, [first, second])
+    assert _one(kept, "b", "accepted")["path"][0][3] > 20.0  # behind a
+    _, freed = _run(the_map, [first, {"t": 15.0, "type": "cancel", "id": "a"}, second])
+    assert _one(freed, "a", "cancelled")["t"] == 15.0
+    assert _one(freed, "b", "accepted")["path"][0][3] == 20.0  # at its decision
+
+
+def test_a_cancel_after_take_off_is_refused() -> None:
+    the_map = _map(**CORRIDOR)
+    events = [_request(0.5, "a", (0, 0, 0), (11, 0, 0)), {"t": 12.0, "type": "cancel", "id": "a"}]
+    _, rows = _run(the_map, events)
+    refusal = _one(rows, "a", "cancel-refused")
+    assert "airborne" in refusal["reason"]
+    assert _one(rows, "a", "accepted")
+
+
+def test_a_request_cancelled_before_its_batch_gets_one_answer() -> None:
+    the_map = _map(**CORRIDOR)
+    events = [_request(1.0, "a", (0, 0, 0), (11, 0, 0)), {"t": 4.0, "type": "cancel", "id": "a"}]
+    _, rows = _run(the_map, events)
+    assert [r["event"] for r in rows] == ["cancelled"]
+
+
+def test_window_zero_decides_each_request_when_it_arrives() -> None:
+    the_map = _map(**CORRIDOR)
+    events = [_request(0.5, "a", (0, 0, 0), (11, 0, 0)), _request(0.7, "b", (11, 0, 0), (0, 0, 0))]
+    _, rows = _run(the_map, events, ControllerConfig(batch_window=0.0))
+    assert [(r["id"], r["t"]) for r in rows] == [("a", 0.5), ("b", 0.7)]
+
+
+@pytest.mark.parametrize(
+    ("event", "message"),
+    [
+        (
+            {"t": 5.0, "type": "request", "uav": b.uav("x", (0, 0, 0), (11, 0, 0), t_init=4.0)},
+            "line 3: uav.t_init: must be >= t",
+        ),
+        ({"t": 0.5, "type": "cancel", "id": "a"}, "line 3: t: must be >= the previous"),
+        ({"t": 2.0, "type": "cancel", "id": "nobody"}, "line 3: id: unknown request 'nobody'"),
+        (
+            {"t": 2.0, "type": "request", "uav": b.uav("a", (0, 0, 0), (11, 0, 0))},
+            "line 3: uav.id: duplicate id 'a'",
+        ),
+        ({"t": 2.0, "type": "land", "id": "a"}, "line 3: type: must be one of"),
+        (
+            {
+                "t": 9.0,
+                "type": "constraint",
+                "nfz": {"id": "z", "boxes": [[1, 0, 0, 2, 1, 1]], "t_start": 8.0, "t_end": 9.0},
+            },
+            "line 3: nfz.t_start: must be >= t",
+        ),
+        (
+            {"t": 2.0, "type": "request", "uav": b.uav("y", (0, 0, 0), (11, 0, 0), speed=-1)},
+            "line 3: uav.speed: must be > 0",
+        ),
+    ],
+)
+def test_events_that_break_the_rules_are_refused_with_line_and_path(
+    event: dict[str, Any], message: str
+) -> None:
+    controller = Controller(_map(**CORRIDOR))
+    controller.submit(
+        {"t": 1.0, "type": "request", "uav": b.uav("a", (0, 0, 0), (11, 0, 0), t_init=3.0)}, 2
+    )
+    with pytest.raises(EventsError, match="^" + message.replace("(", r"\(").replace("[", r"\[")):
+        controller.submit(event, 3)
+
+
+def test_a_map_with_uavs_is_refused() -> None:
+    with pytest.raises(EventsError, match="uavs must be empty"):
+        Controller(parse_scenario(b.scenario()))
+
+
+def test_an_approved_path_keeps_its_rows_exactly_in_the_airspace() -> None:
+    the_map = _map(shape=(12, 3, 1))
+    controller, rows = _run(the_map, [_request(0.5, "a", (0, 1, 0), (11, 1, 0))])
+    _, solution = controller.airspace()
+    (path,) = solution.paths
+    assert np.array_equal(np.column_stack([path.cells, path.times]), np.asarray(rows[0]["path"]))
+    assert solution.status == "solved"
