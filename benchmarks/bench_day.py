@@ -1,8 +1,9 @@
 """A city day through the controller (``dtapp replay``): the controller's goals, recorded.
 
 The day: ``dtapp generate day --requests 8000 --hours 4 --constraints 8 --cancel-share 0.02
---seed S`` (the city map of the paper's Experiment 4, three hubs, requests filed 1-15
-minutes ahead). It is replayed by the real command line, once per batch window
+--seed S`` --hubs 8`` (the city map of the paper's Experiment 4, requests filed 1-15 minutes ahead;
+eight hubs: at this rate three depots would see a take-off or a landing every 3 s each,
+about as many as their airspace can pass, and ``--hubs 3`` measures that instead). It is replayed by the real command line, once per batch window
 (``--windows``, default 10 s and 0 s: first come, first served, Ho et al.'s comparison),
 each in its own process, and the results are judged against the goals:
 
@@ -41,6 +42,7 @@ def main() -> int:
     parser.add_argument("--hours", type=float, default=4.0)
     parser.add_argument("--constraints", type=int, default=8)
     parser.add_argument("--cancel-share", type=float, default=0.02)
+    parser.add_argument("--hubs", type=int, default=8)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--windows", type=float, nargs="+", default=[10.0, 0.0])
     args = parser.parse_args()
@@ -69,6 +71,10 @@ def main() -> int:
     record: dict[str, Any] = {
         "date": dt.date.today().isoformat(),
         "machine": _machine(),
+        "commit": subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        ).stdout.strip(),
+        "load_at_start": os.getloadavg(),
         "day": vars(args),
         "goals": GOALS,
         "runs": {},
@@ -143,8 +149,10 @@ def _table(record: dict[str, Any]) -> str:
     lines = [
         "# A city day through the controller",
         "",
-        f"- Date: {record['date']}; machine: {record['machine']}",
+        f"- Date: {record['date']}; machine: {record['machine']}; commit {record['commit']}; "
+        f"load average at the start {record['load_at_start']}",
         f"- Day: {record['day']['requests']} requests over {record['day']['hours']} h, "
+        f"{record['day']['hubs']} hubs, "
         f"{record['day']['constraints']} NFZ announcements, "
         f"{100 * record['day']['cancel_share']:g}% cancellations, seed {record['day']['seed']}",
         "",

@@ -37,7 +37,21 @@ def _day(seed: int, requests: int = 36, hours: float = 0.15, constraints: int = 
         seed=seed,
     )
     the_map, events = DayGenerator().generate_day(config, _small_map())
-    return events_text(the_map.name, events).splitlines()
+    lines = events_text(the_map.name, events).splitlines()
+    if constraints:
+        # a block over the middle of the map, announced half a minute ahead: the flights it
+        # cuts are replanned round it (or wait), airborne or not
+        t = 0.4 * hours * 3600
+        block = {
+            "id": "block",
+            "boxes": [[10, 8, 0, 18, 20, 7]],
+            "t_start": t + 30,
+            "t_end": t + 330,
+        }
+        event = json.dumps({"t": t, "type": "constraint", "nfz": block})
+        at = next(k for k, line in enumerate(lines[1:], 1) if json.loads(line)["t"] > t)
+        lines.insert(at, event)
+    return lines
 
 
 def _replay(lines: list[str]) -> tuple[Controller, list[str]]:
@@ -51,12 +65,13 @@ def _replay(lines: list[str]) -> tuple[Controller, list[str]]:
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_random_days_keep_every_rule(seed: int) -> None:
-    lines = _day(seed)
+    lines = _day(seed, requests=60)
     controller, decisions = _replay(lines)
     assert check_rules(lines, decisions, controller.airspace()) == []
     counts = controller.counts
     assert counts["accepted"] >= 0.8 * (counts["accepted"] + counts["rejected"])
-    assert counts["constraints"] == 2
+    assert counts["constraints"] == 3
+    assert counts["replanned"] + counts["contingent"] >= 1
 
 
 def test_the_same_day_gives_the_same_decisions() -> None:

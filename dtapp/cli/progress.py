@@ -19,9 +19,13 @@ from rich.progress import (
 class StderrBars:
     """A rich progress display on stderr (nothing when ``quiet``), used as a context."""
 
-    def __init__(self, *columns: ProgressColumn, quiet: bool = False) -> None:
+    def __init__(
+        self, *columns: ProgressColumn, quiet: bool = False, transient: bool = False
+    ) -> None:
         self.quiet = quiet
-        self._bar = Progress(*columns, console=Console(stderr=True), disable=quiet)
+        self._bar = Progress(
+            *columns, console=Console(stderr=True), disable=quiet, transient=transient
+        )
 
     @property
     def bar(self) -> Progress:

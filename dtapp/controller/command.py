@@ -80,7 +80,11 @@ def run(args: argparse.Namespace) -> int:
                 f"{share} accepted",
             )
 
-        summary = replay(map_scenario, open_events(args.events), args.out, config, progress)
+        try:
+            summary = replay(map_scenario, open_events(args.events), args.out, config, progress)
+        except DtappError:
+            bars.bar.update(task, visible=False)  # the error alone on stderr
+            raise
     if not args.quiet:
         latency = summary["decision_latency_s"]
         print(
