@@ -1,11 +1,12 @@
 """A city day through the controller (``dtapp replay``): the controller's goals, recorded.
 
 The day: ``dtapp generate day --requests 8000 --hours 4 --constraints 8 --cancel-share 0.02
---seed S`` --hubs 8`` (the city map of the paper's Experiment 4, requests filed 1-15 minutes ahead;
-eight hubs: at this rate three depots would see a take-off or a landing every 3 s each,
-about as many as their airspace can pass, and ``--hubs 3`` measures that instead). It is replayed by the real command line, once per batch window
-(``--windows``, default 10 s and 0 s: first come, first served, Ho et al.'s comparison),
-each in its own process, and the results are judged against the goals:
+--hubs 8 --seed S`` (the city map of the paper's Experiment 4, requests filed 1-15 minutes
+ahead; eight hubs: at this rate three depots would each see a take-off or a landing every
+3 s, about as many as the air above them can pass, and ``--hubs 3`` measures that
+instead). It is replayed by the real command line, once per batch window (``--windows``,
+default 10 s and 0 s: first come, first served, Ho et al.'s comparison), each in its own
+process, and the results are judged against the goals:
 
 - the whole replay within 600 s wall; p95 decision latency at most 0.5 s per batch;
 - peak RSS at most 1.5 GiB;
