@@ -109,12 +109,17 @@ def check_invariants(s: Scenario, slack: float) -> None:
 # ----------------------------------------------------------------------------- registration
 
 
-def test_hook_registers_both_generators() -> None:
+def test_hook_registers_the_generators() -> None:
     registry = Registry("generator")
     generators.dtapp_register_generators(registry)
-    assert registry.names() == ["mcs", "city"]
+    assert registry.names() == ["mcs", "city", "day"]
     for part in registry:
         generator = part.factory()
+        if part.name == "day":  # a stream of requests; its map has no fleet
+            config = generator.config_type(requests=3, hours=0.1)
+            the_map, events = generator.generate_day(config)
+            assert len(the_map.fleet) == 0 and len(events) == 3
+            continue
         config = generator.config_type(agents=3)
         assert len(generator.generate(config).fleet) == 3
 

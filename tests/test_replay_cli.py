@@ -66,6 +66,14 @@ def test_replay_writes_the_decisions_the_airspace_and_a_summary(tmp_path: Path) 
         "validate", str(out / "airspace.scenario.json"), str(out / "airspace.solution.json")
     )
     assert check.returncode == 0, check.stdout
+    shown = dtapp(
+        "show",
+        str(out / "airspace.scenario.json"),
+        str(out / "airspace.solution.json"),
+        "-o",
+        str(tmp_path / "day.html"),
+    )
+    assert shown.returncode == 0, shown.stderr
     decisions = (out / "decisions.jsonl").read_text().splitlines()
     from dtapp import load_scenario, load_solution
 
