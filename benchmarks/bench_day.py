@@ -100,6 +100,9 @@ def main() -> int:
             str(folder / "airspace.solution.json"),
         )
         summary["validated"] = valid
+        if "flowtime" not in summary:
+            solution = json.loads((folder / "airspace.solution.json").read_text())
+            summary["flowtime"] = solution["stats"]["flowtime"]
         summary.update(_servable(folder, the_map))
         record["runs"][f"{window:g}"] = summary
         (out / "day.json").write_text(json.dumps(record, indent=2) + "\n")
@@ -159,8 +162,8 @@ def _table(record: dict[str, Any]) -> str:
         "",
         "| window (s) | accepted | of servable alone (goal >= 99%) | rejected | replanned | "
         "contingent (goal 0) | cancelled | p50 / p95 / max latency (s) (goal p95 <= 0.5) | "
-        "wall (s) (goal <= 600) | peak RSS (MiB) (goal <= 1536) | valid |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "wall (s) (goal <= 600) | peak RSS (MiB) (goal <= 1536) | flowtime (s) | valid |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for window, run in record["runs"].items():
         lat = run["decision_latency_s"]
@@ -169,7 +172,7 @@ def _table(record: dict[str, Any]) -> str:
             f"{100 * run['accepted_of_servable']:.2f}% | {run['rejected']} | {run['replanned']} | "
             f"{run['contingent']} | {run['cancelled']} | {lat['p50']:.3f} / {lat['p95']:.3f} / "
             f"{lat['max']:.2f} | {run['wall_s']:.0f} | {run['peak_rss_mb']:.0f} | "
-            f"{run['validated']} |"
+            f"{run['flowtime']:.0f} | {run['validated']} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -85,6 +85,7 @@ def replay(
         write_text_atomic(folder / AIRSPACE_SCENARIO, jsontext.dumps(scenario_to_json(scenario)))
         write_text_atomic(folder / AIRSPACE_SOLUTION, jsontext.dumps(solution_to_json(solution)))
         summary = _summary(controller, time.perf_counter() - started, interrupted)
+        summary["flowtime"] = solution.stats["flowtime"]
         write_text_atomic(folder / SUMMARY, jsontext.dumps(summary))
     finally:
         archive.close()
