@@ -234,3 +234,43 @@ def test_an_approved_path_keeps_its_rows_exactly_in_the_airspace() -> None:
     (path,) = solution.paths
     assert np.array_equal(np.column_stack([path.cells, path.times]), np.asarray(rows[0]["path"]))
     assert solution.status == "solved"
+
+
+def test_the_slot_table_grows_and_reuses_its_slots() -> None:
+    from dtapp.controller.traffic import LiveTraffic
+    from dtapp.model import UavPath
+
+    the_map = _map(shape=(12, 3, 1))
+    one = parse_scenario(
+        b.scenario([b.uav("x", (0, 1, 0), (11, 1, 0), radius=0.7)], shape=(12, 3, 1))
+    )
+    live = LiveTraffic(0.0, 1.0, capacity=2)
+    path = UavPath("x", np.array([[0, 1, 0], [1, 1, 0]]), np.array([1.0, 2.0]))
+    slots = [live.take(one.fleet) for _ in range(5)]
+    for slot in slots:
+        live.put(slot, path)
+    assert slots == [0, 1, 2, 3, 4] and live.capacity == 8
+    assert live.index.rows() == set(slots)
+    assert list(live.radius[:5]) == [0.7] * 5 and live.fleet().ids[:5] == ("x",) * 5
+    live.free(1)
+    live.free(3)
+    assert live.index.rows() == {0, 2, 4} and 1 not in live.paths
+    assert live.take(one.fleet) == 1  # the lowest free slot first
+    assert len(live.segments(after=1.5)) == 3 and len(live.segments(after=2.0)) == 0
+    assert the_map.grid.shape == (12, 3, 1)
+
+
+def test_the_spooled_archive_gives_back_what_it_kept() -> None:
+    from dtapp.controller import Record, SpoolArchive
+    from dtapp.model import UavPath
+
+    scenario = parse_scenario(b.scenario([b.uav("x", deadline=50.0)], shape=(12, 3, 1)))
+    path = UavPath("x", np.array([[1, 1, 0], [2, 1, 0]]), np.array([1.0, 2.0 + 1e-13]))
+    archive = SpoolArchive(scenario.grid)
+    archive.keep(Record(scenario.fleet, path, contingent='rule 4: no-fly zone "z" ...'))
+    archive.keep(Record(scenario.fleet, None, reason="no path"))
+    first, second = list(archive.records())
+    assert np.array_equal(first.path.times, path.times) and first.contingent is not None
+    assert second.path is None and second.reason == "no path"
+    assert float(first.uav.deadline[0]) == 50.0
+    archive.close()
