@@ -48,7 +48,7 @@ def check_rules(
             else:
                 cancelled_pending.add(uid)
         for answer in answers:
-            if answer["t"] < request["t"] - TIME_TOL:
+            if answer["t"] < request["t"]:
                 problems.append(f"{uid}: decided at {answer['t']} before its request")
             if answer["event"] == "accepted":
                 t0 = answer["path"][0][3]

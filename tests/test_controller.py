@@ -149,6 +149,33 @@ def test_an_nfz_that_leaves_no_way_out_makes_the_flight_contingent() -> None:
     assert report.valid and any("contingent 'a'" in w for w in report.warnings)
 
 
+def test_a_flight_two_zones_cut_is_contingent_for_both() -> None:
+    the_map = _map(**CORRIDOR)
+    events = [
+        _request(0.5, "a", (0, 0, 0), (11, 0, 0), t_init=1.0, endurance=60.0),
+        _zone(12.0, "wall", [6, 0, 0, 7, 1, 1], 12.0, 5000.0),
+        _zone(12.5, "wall2", [7, 0, 0, 8, 1, 1], 12.5, 5000.0),
+    ]
+    controller, rows = _run(the_map, events)
+    marks = [r for r in rows if r["event"] == "contingent"]
+    assert [m["t"] for m in marks] == [12.0, 12.5]
+    reason = controller.airspace()[1].extensions["x-contingent"]["a"]
+    assert '"wall"' in reason and '"wall2"' in reason
+
+
+def test_windows_of_any_length_end_at_or_after_their_requests() -> None:
+    config = ControllerConfig(batch_window=0.1)
+    for t in (120.70000000000002, 0.30000000000000004, 7.0, 0.0):
+        assert config.window_end(t) >= t
+    the_map = _map(**CORRIDOR)
+    events = [
+        _request(120.70000000000002, "a", (0, 0, 0), (11, 0, 0), t_init=130.0),
+        _request(120.70000000000002, "b", (11, 0, 0), (0, 0, 0), t_init=300.0),
+    ]
+    controller, rows = _run(the_map, events, config)
+    assert controller.batches == 1 and all(r["t"] >= 120.70000000000002 for r in rows)
+
+
 def test_a_cancel_frees_the_slot_the_next_request_takes() -> None:
     the_map = _map(**CORRIDOR)
     first = _request(0.5, "a", (0, 0, 0), (11, 0, 0), t_init=30.0)

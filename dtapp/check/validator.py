@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dtapp.check.contingent import CONTINGENT_KEY, contingent_map, contingent_zone
+from dtapp.check.contingent import CONTINGENT_KEY, contingent_map, contingent_zones
 from dtapp.check.path_rules import path_violations
 from dtapp.check.report import RULES, ConflictChecker, ValidationReport, Violation, claim, summary
 from dtapp.formats.tolerances import SEPARATION_TOL, TIME_TOL
@@ -64,7 +64,7 @@ def validate(
     for row in rows:
         for violation in path_violations(scenario, row, chosen[row]):
             reason = contingent.get(fleet.ids[row])
-            if violation.rule == "nfz" and reason and contingent_zone(reason) == violation.zone:
+            if violation.rule == "nfz" and reason and violation.zone in contingent_zones(reason):
                 warnings.append(f"contingent {fleet.ids[row]!r}: {violation.message}")
             else:
                 violations.append(violation)

@@ -64,4 +64,7 @@ class ControllerConfig:
         """The decision time of a request received at ``t``: the end of its window."""
         if self.batch_window == 0:
             return t
-        return math.ceil(t / self.batch_window) * self.batch_window
+        k = math.ceil(t / self.batch_window)
+        while k * self.batch_window < t:  # a window length no binary float holds exactly
+            k += 1
+        return k * self.batch_window

@@ -171,7 +171,7 @@ class Controller:
                 self.counts["replanned"] += 1
                 out.append(Decision(t, op.id, "replanned", latency, op.version, new))
             else:
-                op.contingent = contingent_reason(zone.id, breach)
+                op.contingent = contingent_reason(zone.id, breach, op.contingent)
                 self.counts["contingent"] += 1
                 out.append(Decision(t, op.id, "contingent", latency, reason=op.contingent))
         return out
