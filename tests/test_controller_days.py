@@ -5,7 +5,6 @@ the traffic in the air, not the day's length."""
 from __future__ import annotations
 
 import json
-import time
 import tracemalloc
 from typing import Any
 
@@ -92,30 +91,31 @@ def test_a_prefix_of_a_day_gives_the_same_decisions_until_its_cut() -> None:
         assert got == before
 
 
-def test_state_and_batch_time_follow_the_air_not_the_day() -> None:
-    # the same request rate over one and four hours: the live flights, the slot table, the
-    # Python heap and the median batch time stay the same
+def test_state_and_batch_work_follow_the_air_not_the_day() -> None:
+    # the same request rate over a quarter of an hour and over an hour: the live flights, the
+    # slot table, the segments in the traffic index, the Python heap and the median work per
+    # batch (leg-search expansions: what its time is made of, without a clock) stay the same
     figures = []
     for hours in (0.25, 1.0):
         lines = _day(6, requests=int(160 * hours), hours=hours, constraints=0)
         controller = Controller(_small_map())
         tracemalloc.start()
-        live, batches, late = 0, [], 0
+        live, segments, work = 0, 0, []
         for k, line in enumerate(lines[1:]):
-            started = time.perf_counter()
-            before = controller.batches
+            before, expanded = controller.batches, controller.counts["expanded"]
             controller.submit(line, k + 2)
             if controller.batches > before:
-                batches.append(time.perf_counter() - started)
+                work.append(controller.counts["expanded"] - expanded)
+            index = controller.traffic.index
             live = max(live, len(controller.live))
-            if controller.clock > 0.75 * hours * 3600 and not late:
-                late = tracemalloc.get_traced_memory()[0]
+            segments = max(segments, index.n_seg - index.n_dead)
         heap = tracemalloc.get_traced_memory()[0]
         tracemalloc.stop()
-        batches.sort()
-        figures.append((live, controller.traffic.capacity, heap, batches[len(batches) // 2]))
-    (live_1, cap_1, heap_1, median_1), (live_4, cap_4, heap_4, median_4) = figures
+        work.sort()
+        figures.append((live, controller.traffic.capacity, segments, heap, work[len(work) // 2]))
+    (live_1, cap_1, seg_1, heap_1, work_1), (live_4, cap_4, seg_4, heap_4, work_4) = figures
     assert live_4 <= 1.5 * live_1 + 2
     assert cap_4 == cap_1
+    assert seg_4 <= 1.5 * seg_1 + 50
     assert heap_4 <= 1.5 * heap_1 + 2_000_000
-    assert median_4 <= 2.0 * median_1 + 0.05
+    assert work_4 <= 2.0 * work_1 + 100

@@ -134,6 +134,7 @@ class Controller:
         self.batches += 1
         self.batch_latency.append(latency)
         self.counts["iterations"] += result.iterations
+        self.counts["expanded"] += result.expanded
         out = []
         for k, request in enumerate(requests):
             uav = request.uav
