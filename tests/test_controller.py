@@ -26,7 +26,7 @@ def _map(**top: Any) -> Any:
 def _request(
     t: float, uav_id: str, hub: tuple[int, int, int], delivery: tuple[int, int, int], **fields: Any
 ) -> dict[str, Any]:
-    item = b.uav(uav_id, hub, delivery, radius=0.4, **fields)
+    item = b.uav(uav_id, hub, delivery, **{"radius": 0.4, **fields})
     return {"t": t, "type": "request", "uav": item}
 
 
@@ -147,6 +147,21 @@ def test_an_nfz_that_leaves_no_way_out_makes_the_flight_contingent() -> None:
     assert solution.extensions["x-contingent"] == {"a": mark["reason"]}
     report = validate(scenario, solution)
     assert report.valid and any("contingent 'a'" in w for w in report.warnings)
+
+
+def test_a_delivery_an_approved_handover_blocks_is_rejected_before_any_search() -> None:
+    # a hands over at (6, 1, 0) for 300 s; b's delivery is 1 m from it, inside their
+    # separation (1.2 m), and b's deadline falls inside a's handover
+    the_map = _map(shape=(12, 3, 1))
+    events = [
+        _request(0.5, "a", (0, 0, 0), (6, 1, 0), radius=0.6, wait=300.0),
+        _request(12.0, "b", (11, 2, 0), (6, 2, 0), radius=0.6, t_init=13.0, deadline=60.0),
+    ]
+    controller, rows = _run(the_map, events)
+    refusal = _one(rows, "b", "rejected")
+    assert refusal["reason"].startswith("its delivery is not clear of the approved flights")
+    alone, _ = _run(the_map, events[:1])
+    assert controller.counts["expanded"] == alone.counts["expanded"]  # b cost no search
 
 
 def test_a_flight_two_zones_cut_is_contingent_for_both() -> None:

@@ -12,6 +12,9 @@ settled only by moving the new one.
 Order: by ``t_init`` when the batch's UAVs crowd their hubs, else earliest deadline first
 (:func:`~dtapp.solve.priority.priority_order`'s ``auto`` rule, ties in arrival order).
 
+A new UAV whose delivery the approved flights block, from its earliest arrival to its
+deadline, is rejected before any search (:func:`_reject_blocked`).
+
 When the repair's iteration cap is reached with pairs left, new UAVs are rejected until
 none is left, one at a time, the one in the most pairs first (a pair with an approved
 flight counts its new UAV alone), ties to the later in the order. Every approved path is
@@ -30,6 +33,8 @@ import numpy as np
 from dtapp.formats.tolerances import SEPARATION_TOL
 from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, Segments
 from dtapp.model import Fleet, UavPath
+from dtapp.search.goal_windows import first_clear, goal_blocks
+from dtapp.search.legs import LegRequest, heuristic_time
 from dtapp.segments import fleet_segments
 from dtapp.solve.bookkeeping import collision_graph
 from dtapp.solve.free_flights import FreeFlights
@@ -43,6 +48,10 @@ from .context import PlanningContext
 from .traffic import LiveTraffic
 
 UNSETTLED = "no conflict-free path was found against the approved flights and its batch"
+BLOCKED = (
+    "its delivery is not clear of the approved flights for its handover at any time from its "
+    "earliest arrival to its deadline"
+)
 TOO_LATE = "decided after its deadline"
 
 
@@ -84,6 +93,7 @@ def plan_batch(ctx: PlanningContext, live: LiveTraffic, new: list[Fleet], d: flo
         deadline = float(fleet.deadline[row])
         if not math.isnan(deadline) and deadline <= float(fleet.t_init[row]):
             run.rejected[row] = TOO_LATE
+    _reject_blocked(run, slots)
     _reject_clashes(ctx, run, slots, new)
     run.plan_in_order(Silent(), hard=config.solver == "pp")
     vs = scenario.grid.voxel_size
@@ -190,6 +200,40 @@ def _settle(run: Run, pairs: ConflictPairs, movable: set[int]) -> None:
         del run.paths[worst]
         run.rejected[worst] = UNSETTLED
         left = [(a, b) for a, b in left if worst not in (a, b)]
+
+
+def _reject_blocked(run: Run, slots: list[int]) -> None:
+    """Reject each new UAV whose delivery the approved flights block from its earliest
+    possible arrival to its deadline (before any new UAV is in the traffic, so only approved
+    flights count). A conflict-free arrival must fall outside the goal's blocked times
+    (:mod:`dtapp.search.goal_windows`: a necessary condition, a lower bound, never a guess),
+    so none exists; the leg search would prove as much only after exhausting every
+    conflict-free state up to the deadline."""
+    fleet, vs = run.scenario.fleet, run.scenario.grid.voxel_size
+    for row in run.order:
+        deadline = float(fleet.deadline[row])
+        if row in run.rejected or math.isnan(deadline):
+            continue
+        hub, delivery = _cell(fleet.hub[row]), _cell(fleet.delivery[row])
+        speed, t_init = float(fleet.speed[row]), float(fleet.t_init[row])
+        request = LegRequest(
+            start=hub,
+            goal=delivery,
+            depart=t_init,
+            speed=speed,
+            exempt=(hub, delivery),
+            latest_arrival=deadline,
+            on_ground=True,
+            radius=float(fleet.radius[row]),
+            goal_wait=0.0 if bool(fleet.outbound[row]) else float(fleet.wait[row]),
+        )
+        earliest = t_init + heuristic_time(np.array(hub), np.array(delivery), "octile", vs, speed)
+        if first_clear(goal_blocks(run.soft, vs, request, row), earliest) > deadline:
+            run.rejected[row] = BLOCKED
+
+
+def _cell(c: np.ndarray) -> tuple[int, int, int]:
+    return (int(c[0]), int(c[1]), int(c[2]))
 
 
 def _reject_clashes(ctx: PlanningContext, run: Run, slots: list[int], new: list[Fleet]) -> None:
