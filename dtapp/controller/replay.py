@@ -81,11 +81,13 @@ def replay(
                 interrupted = True
             log.flush()
             os.fsync(log.fileno())
+        decided_rss = _peak_rss_mb()
         scenario, solution = controller.airspace()
         write_text_atomic(folder / AIRSPACE_SCENARIO, jsontext.dumps(scenario_to_json(scenario)))
         write_text_atomic(folder / AIRSPACE_SOLUTION, jsontext.dumps(solution_to_json(solution)))
         summary = _summary(controller, time.perf_counter() - started, interrupted)
         summary["flowtime"] = solution.stats["flowtime"]
+        summary["peak_rss_before_airspace_mb"] = decided_rss
         write_text_atomic(folder / SUMMARY, jsontext.dumps(summary))
     finally:
         archive.close()
