@@ -15,6 +15,7 @@ from dtapp.plugin_manager import Parts, default_parts
 from dtapp.search.landmarks import LandmarkTable, hub_landmarks
 from dtapp.search.legs import SearchOptions, SearchSpace
 from dtapp.search.planner import LegPlanner, search_space
+from dtapp.solve.run import search_options
 
 
 class PlanningContext:
@@ -33,15 +34,7 @@ class PlanningContext:
         self.zones: tuple[NoFlyZone, ...] = tuple(map_scenario.no_fly_zones)
         self.leg_planner: LegPlanner = parts["planner"].create(config.planner)
         self.neighbourhood = parts["neighbourhood"].create(config.neighbourhood)
-        self._options = SearchOptions(
-            pruning=parts["pruning"].create(config.pruning),
-            heuristic=config.heuristic,
-            max_traffic_wait=config.max_traffic_wait,
-            heuristic_weight=config.heuristic_weight,
-            window_takeoff=config.window_takeoff,
-            blocked_arrivals=config.blocked_arrivals,
-            max_expansions=max_expansions,
-        )
+        self._options = replace(search_options(config, parts), max_expansions=max_expansions)
         self._mask = map_scenario.obstacle_mask
         self._space: SearchSpace | None = None
         self._hubs: set[tuple[int, int, int]] = set()

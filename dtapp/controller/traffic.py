@@ -21,6 +21,18 @@ from dtapp.model import Fleet, UavPath
 from dtapp.segments import path_segments
 
 INITIAL_CAPACITY = 512
+COLUMNS = (
+    "hub",
+    "delivery",
+    "t_init",
+    "speed",
+    "radius",
+    "wait",
+    "deadline",
+    "endurance",
+    "outbound",
+)
+"""The fleet columns a slot holds besides its id."""
 
 
 class LiveTraffic:
@@ -55,10 +67,10 @@ class LiveTraffic:
             self._grow()
         slot = heapq.heappop(self._free)
         self.ids[slot] = uav.ids[0]
-        self.hub[slot], self.delivery[slot] = uav.hub[0], uav.delivery[0]
-        self.t_init[slot] = float(uav.t_init[0]) if t_init is None else t_init
-        for column in ("speed", "radius", "wait", "deadline", "endurance", "outbound"):
+        for column in COLUMNS:
             getattr(self, column)[slot] = getattr(uav, column)[0]
+        if t_init is not None:
+            self.t_init[slot] = t_init
         return slot
 
     def set_t_init(self, slot: int, t_init: float) -> None:
@@ -115,38 +127,13 @@ class LiveTraffic:
         return Segments(uav[keep], t0[keep], t1[keep], p0[keep], p1[keep])
 
     def _grow(self) -> None:
-        old = (
-            self.ids,
-            self.hub,
-            self.delivery,
-            self.t_init,
-            self.speed,
-            self.radius,
-            self.wait,
-            self.deadline,
-            self.endurance,
-            self.outbound,
-        )
-        paths = dict(self.paths)
+        old = {name: getattr(self, name) for name in COLUMNS}
+        ids, paths = self.ids, dict(self.paths)
         n = self.capacity
         self._allocate(2 * n)
-        self.ids[:n] = old[0]
-        for column, values in zip(
-            (
-                "hub",
-                "delivery",
-                "t_init",
-                "speed",
-                "radius",
-                "wait",
-                "deadline",
-                "endurance",
-                "outbound",
-            ),
-            old[1:],
-            strict=True,
-        ):
-            getattr(self, column)[:n] = values
+        self.ids[:n] = ids
+        for name, values in old.items():
+            getattr(self, name)[:n] = values
         self._free = list(range(n, 2 * n))
         self.paths, self._segments = {}, {}
         for slot, path in sorted(paths.items()):

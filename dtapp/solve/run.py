@@ -168,6 +168,18 @@ class Run:
         self.soft.insert(row, path_segments(self.paths[row], row, vs))
 
 
+def search_options(config: PlanConfig, parts: Parts) -> SearchOptions:
+    """The leg search's options that ``config`` sets (no landmarks)."""
+    return SearchOptions(
+        pruning=parts["pruning"].create(config.pruning),
+        heuristic=config.heuristic,
+        max_traffic_wait=config.max_traffic_wait,
+        heuristic_weight=config.heuristic_weight,
+        window_takeoff=config.window_takeoff,
+        blocked_arrivals=config.blocked_arrivals,
+    )
+
+
 def start_run(scenario: Scenario, config: PlanConfig, parts: Parts) -> Run:
     """A run's state before anything is planned: the search space and options, the planning
     order (:attr:`Run.order`), and each UAV of a handover clash already rejected."""
@@ -176,15 +188,7 @@ def start_run(scenario: Scenario, config: PlanConfig, parts: Parts) -> Run:
     landmarks = None
     if config.landmarks == "auto":
         landmarks = hub_landmarks(space.free, scenario.fleet.hub, space.corner_cutting)
-    options = SearchOptions(
-        pruning=parts["pruning"].create(config.pruning),
-        heuristic=config.heuristic,
-        max_traffic_wait=config.max_traffic_wait,
-        heuristic_weight=config.heuristic_weight,
-        landmarks=landmarks,
-        window_takeoff=config.window_takeoff,
-        blocked_arrivals=config.blocked_arrivals,
-    )
+    options = replace(search_options(config, parts), landmarks=landmarks)
     run = Run(
         scenario=scenario,
         config=config,
