@@ -50,7 +50,11 @@ def main() -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     events, the_map = out / "day.jsonl", out / "map.json"
-    if not events.exists():
+    # A day left by an interrupted run is reused only if it was generated with these flags.
+    day_flags = out / "day.flags.json"
+    flags = {k: v for k, v in vars(args).items() if k not in ("out", "windows")}
+    if not events.exists() or not _same_flags(day_flags, flags):
+        day_flags.unlink(missing_ok=True)
         _dtapp(
             "generate",
             "day",
@@ -62,6 +66,8 @@ def main() -> int:
             str(args.constraints),
             "--cancel-share",
             str(args.cancel_share),
+            "--hubs",
+            str(args.hubs),
             "--seed",
             str(args.seed),
             "-o",
@@ -69,6 +75,7 @@ def main() -> int:
             "--map-out",
             str(the_map),
         )
+        day_flags.write_text(json.dumps(flags))
     record: dict[str, Any] = {
         "date": dt.date.today().isoformat(),
         "machine": _machine(),
@@ -107,7 +114,7 @@ def main() -> int:
         record["runs"][f"{window:g}"] = summary
         (out / "day.json").write_text(json.dumps(record, indent=2) + "\n")
     (out / "README.md").write_text(_table(record))
-    for name in ("day.jsonl", "map.json"):
+    for name in ("day.jsonl", "map.json", "day.flags.json"):
         (out / name).unlink(missing_ok=True)  # regenerated from the seed; too large to keep
     for window in args.windows:
         for name in ("decisions.jsonl", "airspace.scenario.json", "airspace.solution.json"):
@@ -175,6 +182,10 @@ def _table(record: dict[str, Any]) -> str:
             f"{run['flowtime']:.0f} | {run['validated']} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _same_flags(path: Path, flags: dict[str, Any]) -> bool:
+    return path.exists() and json.loads(path.read_text()) == flags
 
 
 def _dtapp(*argv: str) -> None:
