@@ -2,7 +2,8 @@
 
 The layers, bottom to top: the kernels; the shared data (model, errors, config, plugin
 registry, tolerances); the formats; the single-agent search and the validator; the
-multi-agent solvers; the controller; the viewer, imports and exports; the command line.
+multi-agent solvers; the controller; the viewer, imports and exports; the HTTP service; the
+command line.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("dtapp.solve",),
     ("dtapp.controller",),
     ("dtapp.viewer", "dtapp.imports", "dtapp.exports"),
+    ("dtapp.service",),
     (
         "dtapp.cli",
         "dtapp",
@@ -49,6 +51,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "dtapp.imports.command",
         "dtapp.exports.command",
         "dtapp.controller.command",
+        "dtapp.service.command",
     ),
 )
 """Module-name prefixes by layer, bottom first; the longest matching prefix decides (the

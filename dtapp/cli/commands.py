@@ -185,5 +185,6 @@ COMMANDS = {
     "import": _delegate,
     "export": _delegate,
     "replay": _delegate,
+    "serve": _delegate,
     "plugins": _cmd_plugins,
 }

@@ -125,6 +125,11 @@ DELEGATED = (
         "replay a request stream (dtapp-events/1) through the controller, deciding each "
         "request against the flights approved before it",
     ),
+    (
+        "serve",
+        "dtapp.service.command",
+        "run the controller as an HTTP service over a SQLite database",
+    ),
 )
 
 

@@ -1,5 +1,7 @@
 """``dtapp replay MAP EVENTS --out DIR``: a request stream through the controller
-(:mod:`dtapp.controller.replay`), with its progress on stderr."""
+(:mod:`dtapp.controller.replay`), with its progress on stderr; ``dtapp replay EVENTS
+--server URL --token T --out DIR``: the same stream through a running ``dtapp serve``
+(:mod:`dtapp.service.remote`)."""
 
 from __future__ import annotations
 
@@ -19,9 +21,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
     from dtapp.controller.config import DEFAULT_BATCH_WINDOW, ControllerConfig
 
     planner = ControllerConfig().plan
-    parser.add_argument("map", help="the map: a dtapp-scenario/1 file with no UAVs")
-    parser.add_argument("events", help="the request stream: a dtapp-events/1 file")
+    parser.add_argument(
+        "files",
+        nargs="+",
+        metavar="[MAP] EVENTS",
+        help="the map (a dtapp-scenario/1 file with no UAVs; not with --server) and the "
+        "request stream (a dtapp-events/1 file)",
+    )
     parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument(
+        "--server", help="URL of a running dtapp serve to send the stream to, one event a call"
+    )
+    parser.add_argument("--token", help="bearer token for --server (an authority's)")
     parser.add_argument(
         "--batch-window",
         type=argtypes.non_negative,
@@ -58,7 +69,14 @@ def run(args: argparse.Namespace) -> int:
     from dtapp.formats import load_scenario
     from dtapp.formats.events import open_events
 
-    map_scenario = load_scenario(args.map)
+    if args.server:
+        return _run_remote(args)
+    if len(args.files) != 2:
+        raise DtappError("replay: give MAP and EVENTS (or EVENTS alone with --server)")
+    if args.token:
+        raise DtappError("--token: only with --server")
+    map_file, events_file = args.files
+    map_scenario = load_scenario(map_file)
     try:
         config = ControllerConfig(
             batch_window=args.batch_window,
@@ -81,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
             )
 
         try:
-            summary = replay(map_scenario, open_events(args.events), args.out, config, progress)
+            summary = replay(map_scenario, open_events(events_file), args.out, config, progress)
         except DtappError:
             bars.bar.update(task, visible=False)  # the error alone on stderr
             raise
@@ -96,6 +114,25 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return EXIT_INTERRUPTED if summary["interrupted"] else EXIT_OK
+
+
+def _run_remote(args: argparse.Namespace) -> int:
+    from dtapp.errors import DtappError
+    from dtapp.formats.events import open_events
+    from dtapp.service.remote import replay_remote
+
+    if len(args.files) != 1:
+        raise DtappError("--server: give EVENTS alone (the service has its map)")
+    summary = replay_remote(open_events(args.files[0]), args.server, args.token, args.out)
+    if not args.quiet:
+        print(
+            f"{summary['requests']} requests: {summary['accepted']} accepted, "
+            f"{summary['rejected']} rejected, {summary['cancelled']} cancelled; "
+            f"{summary['replanned']} replanned, {summary['contingent']} contingent; "
+            f"{summary['wall_s']:.1f} s; wrote {args.out}",
+            file=sys.stderr,
+        )
+    return EXIT_OK
 
 
 def _clock(seconds: float) -> str:

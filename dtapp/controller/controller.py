@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
+from collections.abc import Sequence
 from typing import Any
 
 from dtapp.check.contingent import CONTINGENT_KEY, contingent_reason
@@ -85,6 +86,28 @@ class Controller:
         checked = self.reader.event(data, line)
         out = self._advance(checked.t, inclusive=False)
         return out + self._apply(checked)
+
+    def submit_batch(self, events: Sequence[Any]) -> list[Decision]:
+        """Take requests received together (parsed JSON objects, each checked as by
+        :meth:`submit`) and decide them as one batch at once, at the latest one's ``t``: a
+        live service's batch, whose window is wall time rather than the map's clock. The
+        batch also takes any request still pending."""
+        checked = [self.reader.check(data) for data in events]
+        if not checked:
+            return []
+        if not all(isinstance(e, RequestEvent) for e in checked):
+            raise EventsError("type: a batch holds request events only")
+        if len({e.id for e in checked}) < len(checked):
+            raise EventsError("uav.id: a batch holds each request once")
+        checked = [self.reader.event(data) for data in events]  # every one passed: keep them
+        t = checked[-1].t
+        out = self._advance(t, inclusive=False)
+        for event in checked:
+            assert isinstance(event, RequestEvent)
+            self.counts["requests"] += 1
+            self.state[event.id] = ("pending", event.t)
+            self.pending.append(event)
+        return out + self._decide(t)
 
     def advance(self, t: float) -> list[Decision]:
         """Move the clock to ``t``, deciding every batch due at or before it; events before

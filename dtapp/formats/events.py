@@ -100,6 +100,14 @@ class EventReader:
             self.zones.add(event.id)
         return event
 
+    def check(self, data: Any, line: int | None = None) -> Event:
+        """One event object, checked against the events so far but not remembered (a live
+        caller's event, refused or taken on its own)."""
+        try:
+            return self._parse(data)
+        except EventsError as err:
+            raise _at(line, err) from None
+
     def _parse(self, data: Any) -> Event:
         r = Reader(EventsError)
         o = r.obj(data, ROOT, required=("t", "type"), optional=("uav", "nfz", "id"))

@@ -1,0 +1,118 @@
+"""``dtapp serve MAP --db FILE``: the controller as an HTTP service (:mod:`dtapp.service`).
+
+Start-up opens (or makes) the database, rebuilds the controller from it, applies whatever a
+crash left journaled, and only then listens: ``GET /healthz`` answers once the service is
+ready. A database remembers the map, the planner settings and the clock mode it was made
+with; a restart must give the same (a one-line error names the flag otherwise).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from dtapp.cli import argtypes
+from dtapp.cli.exits import EXIT_OK
+from dtapp.cli.planflags import add_plan_flags, plan_config
+from dtapp.controller.command import BATCH_DEFAULTS
+
+DEFAULT_WINDOW = 0.2
+"""Wall seconds: operation requests that arrive this close to the first one waiting are
+decided as one batch."""
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    from dtapp.controller.config import ControllerConfig
+
+    planner = ControllerConfig().plan
+    parser.add_argument("map", help="the map: a dtapp-scenario/1 file with no UAVs")
+    parser.add_argument("--db", required=True, help="the SQLite database (made if absent)")
+    parser.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    parser.add_argument("--port", type=argtypes.positive_int, default=8765, help="TCP port")
+    parser.add_argument(
+        "--tokens", help="JSON file of bearer tokens: {token: {name, role}} (docs/service.md)"
+    )
+    parser.add_argument(
+        "--no-auth",
+        action="store_true",
+        help="no tokens: every caller may do everything (listens on 127.0.0.1 only)",
+    )
+    parser.add_argument(
+        "--clock",
+        choices=("wall", "manual"),
+        default="wall",
+        help="the map clock: wall seconds since the database was made, or set by the "
+        "authority with POST /v1/clock (starts at 0)",
+    )
+    parser.add_argument(
+        "--batch-window",
+        type=argtypes.non_negative,
+        default=DEFAULT_WINDOW,
+        help=f"wall seconds that gather requests into one batch (default {DEFAULT_WINDOW:g})",
+    )
+    parser.add_argument(
+        "--max-expansions",
+        type=argtypes.positive_int,
+        default=ControllerConfig.max_expansions,
+        help="expansions one leg search may take before its request is rejected",
+    )
+    add_plan_flags(
+        parser,
+        batch_solvers=False,
+        time_limit=(math.inf, "wall-clock seconds per batch (default none)"),
+        defaults={name: getattr(planner, name) for name in BATCH_DEFAULTS},
+    )
+    parser.add_argument("--quiet", action="store_true", help="no start-up line on stderr")
+
+
+def run(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from dtapp.controller.config import ControllerConfig
+    from dtapp.errors import DtappError
+    from dtapp.formats import load_scenario
+
+    from .app import create_app
+    from .auth import load_tokens
+    from .engine import Engine
+    from .faults import Faults
+    from .setup import prepare
+    from .store import Store
+    from .worker import PlanningWorker
+
+    if args.tokens and args.no_auth:
+        raise DtappError("--no-auth: not with --tokens")
+    if not args.tokens and not args.no_auth:
+        raise DtappError("--tokens: required (or --no-auth, which listens on 127.0.0.1 only)")
+    if args.no_auth and args.host not in ("127.0.0.1", "localhost"):
+        raise DtappError(f"--host: --no-auth listens on 127.0.0.1 only, got {args.host!r}")
+    tokens = load_tokens(args.tokens) if args.tokens else None
+    map_scenario = load_scenario(args.map)
+    if len(map_scenario.fleet):
+        raise DtappError(f"{args.map}: uavs: must be empty (operations come over HTTP)")
+    try:
+        config = ControllerConfig(
+            batch_window=0.0, plan=plan_config(args), max_expansions=args.max_expansions
+        )
+    except ValueError as err:
+        raise DtappError(str(err)) from None
+    store = Store(args.db)
+    prepare(store, args.db, map_scenario, config, args.clock)
+    engine = Engine(map_scenario, config, store, args.clock, Faults.from_env())
+    engine.resume(engine.rebuild())
+    worker = PlanningWorker(engine, args.batch_window)
+    worker.start()
+    app = create_app(engine, worker, tokens)
+    if not args.quiet:
+        print(
+            f"dtapp serve: {args.db}: {store.last_decision()} decisions, clock {args.clock} "
+            f"at t={engine.t:g}; listening on http://{args.host}:{args.port}",
+            file=sys.stderr,
+        )
+    try:
+        uvicorn.run(app, host=args.host, port=args.port, log_level="warning", access_log=False)
+    finally:
+        worker.stop()
+        store.close()
+    return EXIT_OK
