@@ -130,8 +130,11 @@ def test_roles_are_enforced(a: httpx.Client, caa: httpx.Client) -> None:
     assert reply.status_code == 403 and "authority" in reply.json()["detail"]
     reply = a.post("/v1/clock", json={"t": 1.0})
     assert reply.status_code == 403
+    # The authority may file operations (it replays whole streams) and cancel anyone's.
     reply = put_operation(caa, "by-authority", uav((0, 0, 0), (3, 3, 0), 50.0))
-    assert reply.status_code == 403 and "operators" in reply.json()["detail"]
+    assert reply.status_code == 200 and reply.json()["operator"] == "caa"
+    assert put_operation(a, "by-authority", uav((0, 0, 0), (3, 3, 0), 50.0)).status_code == 403
+    assert caa.delete("/v1/operations/by-authority").json()["state"] == "cancelled"
 
 
 def test_unknown_operations_get_404(a: httpx.Client) -> None:

@@ -144,11 +144,11 @@ def create_app(engine: Engine, worker: PlanningWorker, tokens: Tokens | None) ->
         return {"status": "ok", "clock": engine.clock_mode, "t": engine.t}
 
     @app.put(
-        "/v1/operations/{uid}", response_model=models.Operation, responses=_errors(403, 409, 422)
+        "/v1/operations/{uid}",
+        response_model=models.Operation,
+        responses=_errors(400, 403, 409, 413, 422),
     )
     def put_operation(uid: str, body: models.OperationRequest, who: Who) -> JSONResponse:
-        if not who.operates:
-            raise Refusal(403, "role: only operators file operations")
         known = store().operation(uid)
         if known is not None and known.operator != who.name:
             raise Refusal(403, f"operation {uid!r} belongs to another operator")
@@ -181,7 +181,7 @@ def create_app(engine: Engine, worker: PlanningWorker, tokens: Tokens | None) ->
     @app.put(
         "/v1/constraints/{cid}",
         response_model=models.ConstraintAnswer,
-        responses=_errors(403, 409, 422),
+        responses=_errors(400, 403, 409, 413, 422),
     )
     def put_constraint(cid: str, body: models.Constraint, who: Who) -> JSONResponse:
         if not who.governs:
@@ -189,7 +189,7 @@ def create_app(engine: Engine, worker: PlanningWorker, tokens: Tokens | None) ->
         nfz = models.dump(body)
         return answer(worker.submit(Job(run=lambda e: e.constraint(cid, nfz))))
 
-    @app.post("/v1/clock", response_model=models.Clock, responses=_errors(403, 409, 422))
+    @app.post("/v1/clock", response_model=models.Clock, responses=_errors(400, 403, 409, 413, 422))
     def post_clock(body: models.Clock, who: Who) -> JSONResponse:
         if not who.governs:
             raise Refusal(403, "role: only the authority sets the clock")

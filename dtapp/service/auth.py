@@ -4,8 +4,9 @@
 A token is compared with every known one in constant time (``hmac.compare_digest``), so the
 time an answer takes says nothing of how much of a guess was right; tokens are never
 logged. Operators file and cancel their own operations; the authority announces
-constraints and sets the clock; both read. ``--no-auth`` makes every caller ``local``, with
-both roles (the server then listens on 127.0.0.1 only).
+constraints and sets the clock, and may also file and cancel operations (it replays whole
+streams with ``dtapp replay --server``); both read. ``--no-auth`` makes every caller
+``local``, with both roles (the server then listens on 127.0.0.1 only).
 """
 
 from __future__ import annotations
@@ -25,10 +26,6 @@ Role = Literal["operator", "authority", "local"]
 class Caller:
     name: str
     role: Role
-
-    @property
-    def operates(self) -> bool:
-        return self.role in ("operator", "local")
 
     @property
     def governs(self) -> bool:

@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
 
     from .app import create_app
     from .auth import load_tokens
-    from .engine import Engine
+    from .engine import Engine, warm_up
     from .faults import Faults
     from .setup import prepare
     from .store import Store
@@ -101,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
     prepare(store, args.db, map_scenario, config, args.clock)
     engine = Engine(map_scenario, config, store, args.clock, Faults.from_env())
     engine.resume(engine.rebuild())
+    warm_up(map_scenario, config)
     worker = PlanningWorker(engine, args.batch_window)
     worker.start()
     app = create_app(engine, worker, tokens)

@@ -13,11 +13,14 @@ rebuilt from the store, so memory never runs ahead of the record.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
 from dataclasses import asdict, dataclass
 from typing import Any
+
+import numpy as np
 
 from dtapp.config import PlanConfig
 from dtapp.controller import Controller, ControllerConfig, Decision
@@ -274,6 +277,26 @@ class Engine:
 
     def operation(self, uid: str) -> OperationRow | None:
         return self.store.operation(uid)
+
+
+def warm_up(map_scenario: Scenario, config: ControllerConfig) -> None:
+    """Plan two crossing throwaway roundtrips on a throwaway controller, so that the kernels
+    are compiled (or loaded from Taichi's cache) before the service says it is ready, not
+    during an operator's first call."""
+    free = np.argwhere(~map_scenario.obstacle_mask)
+    if len(free) < 4:
+        return
+    a, b, c, d = (free[k].tolist() for k in (0, len(free) - 1, len(free) // 3, len(free) // 2))
+    controller = Controller(map_scenario, config)
+    requests = [
+        {"t": 0.0, "type": "request",
+         "uav": {"id": f"warm-up-{k}", "hub": hub, "delivery": there, "t_init": 1.0,
+                 "speed": 1.0, "radius": 0.1}}
+        for k, (hub, there) in enumerate(((a, b), (b, a), (c, d)))
+        if hub != there
+    ]  # fmt: skip
+    with contextlib.suppress(DtappError):  # an odd map: the first real call compiles
+        controller.submit_batch(requests)
 
 
 def _timeless(row: dict[str, Any]) -> dict[str, Any]:
