@@ -20,7 +20,6 @@ from typing import Any
 
 from locust import HttpUser, constant, task
 
-
 MIN_LEAD = 60.0
 """Seconds: the day's first requests are filed at its start for take-offs moments later;
 here every one is filed at least a minute ahead, as the generator's lead does elsewhere."""
