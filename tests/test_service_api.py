@@ -266,6 +266,27 @@ def test_f3548_intent(a: httpx.Client) -> None:
     assert a.get("/v1/operations/slot-1/f3548").status_code == 409  # cancelled: no intent
 
 
+def test_concurrent_puts_of_one_id_give_one_operation(server: Server, a: httpx.Client) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    t = _now(a)
+    item = uav((0, 8, 0), (9, 8, 0), t + 40.0)
+
+    def put(request_id: str) -> httpx.Response:
+        with server.client(USS_A) as http:
+            return put_operation(http, "same-1", item, request_id)
+
+    before = len(_events(a))
+    with ThreadPoolExecutor(8) as pool:
+        same = list(pool.map(put, ["one"] * 8))
+    assert {r.status_code for r in same} == {200}
+    assert len({r.text for r in same}) == 1
+    with ThreadPoolExecutor(8) as pool:
+        others = list(pool.map(put, [f"other-{k}" for k in range(8)]))
+    assert {r.status_code for r in others} == {409}
+    assert [e["id"] for e in _events(a)[before:]] == ["same-1"]
+
+
 def test_restart_rebuilds_the_same_airspace(server: Server, a: httpx.Client) -> None:
     before = _valid_airspace(a)
     events = _events(a)
