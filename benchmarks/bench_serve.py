@@ -46,6 +46,9 @@ def main() -> int:
     parser.add_argument("--batch-window", type=float, default=0.2)
     parser.add_argument("--operators", type=int, default=4, help="tokens the users share")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--max-expansions", type=int, help="the service's leg-search cap (default its own)"
+    )
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -68,7 +71,8 @@ def main() -> int:
         server = subprocess.Popen(
             [sys.executable, "-m", "dtapp.cli", "serve", str(the_map), "--db",
              str(work / "db.sqlite"), "--tokens", str(work / "tokens.json"), "--port",
-             str(port), "--batch-window", str(args.batch_window), "--quiet"],
+             str(port), "--batch-window", str(args.batch_window), "--quiet",
+             *(["--max-expansions", str(args.max_expansions)] if args.max_expansions else [])],
             stdout=log, stderr=log,
         )  # fmt: skip
         try:
@@ -147,7 +151,9 @@ def _table(r: dict[str, Any]) -> str:
         f"{tuple(round(x, 2) for x in r['load_after'])}\n"
         f"- {r['settings']['users']} locust users with {r['settings']['operators']} operator "
         f"tokens, no pause between calls, {r['settings']['seconds']} s, batch window "
-        f"{r['settings']['batch_window']} s, wall clock, the city map with 8 hubs\n\n"
+        f"{r['settings']['batch_window']} s, leg-search cap "
+        f"{r['settings']['max_expansions'] or 'the default'}, wall clock, the city map with 8 "
+        "hubs\n\n"
         "| decisions | decisions/s (goal >= 20) | p50 / p95 / max latency (s) (goal p95 <= 1) "
         "| failed calls | accepted | rejected | airspace valid |\n"
         "|---|---|---|---|---|---|---|\n"

@@ -1,11 +1,13 @@
 """Hypothesis stateful tests against a real ``dtapp serve``: random sequences of puts,
 retries, clashing puts, cancels, constraints and clock moves. After every step: ids are
 write-once, no two live paths conflict (the airspace validates), the event log is gap-free,
-and each operation reads back as it was last answered."""
+and each operation reads back as it was last answered. After each sequence: the controller's
+rules C1-C4, judged by the second reading of FORMATS.md on the events sent and the log."""
 
 from __future__ import annotations
 
 import itertools
+import json
 from collections.abc import Iterator
 from typing import Any
 
@@ -22,9 +24,13 @@ from hypothesis.stateful import (
 
 from dtapp import parse_scenario, validate
 from dtapp.formats import parse_solution
+from tests.controller_rules import check_rules
 from tests.service_server import AUTHORITY, USS_A, USS_B, Server, put_operation, uav
 
 RUNS = itertools.count()
+STREAM = [json.dumps({"format": "dtapp-events/1", "map": "service-map"})]
+"""Every event the service's controller took, as this test sent them (the server and its
+log are shared by all the examples), for the C1-C4 check at the end of each one."""
 CELLS = st.tuples(st.integers(0, 11), st.integers(0, 11), st.just(0))
 
 
@@ -49,8 +55,13 @@ class ServiceMachine(RuleBasedStateMachine):
         self.zones = itertools.count()
 
     def teardown(self) -> None:
+        data = self.http[0].get("/v1/airspace").json()
+        airspace = (parse_scenario(data["scenario"]), parse_solution(data["solution"]))
+        events = self.http[0].get("/v1/events", params={"limit": 10_000}).json()["events"]
+        rows = [{k: v for k, v in e.items() if k != "seq"} for e in events]
         for http in (*self.http, self.caa):
             http.close()
+        assert check_rules(STREAM, rows, airspace) == []
 
     def _now(self) -> float:
         return float(self.caa.get("/healthz").json()["t"])
@@ -78,8 +89,10 @@ class ServiceMachine(RuleBasedStateMachine):
             "request_id": f"q-{uid}",
             "uav": uav(hub, delivery, self._now() + lead, radius=radius),
         }
+        t = self._now()
         reply = put_operation(self.http[who], uid, body["uav"], body["request_id"])
         assert reply.status_code == 200, reply.json()
+        STREAM.append(json.dumps({"t": t, "type": "request", "uav": {"id": uid, **body["uav"]}}))
         answer = reply.json()
         assert answer["state"] in ("accepted", "rejected")
         assert (answer["path"] is None) == (answer["state"] == "rejected")
@@ -111,6 +124,8 @@ class ServiceMachine(RuleBasedStateMachine):
         if not by_owner:
             assert reply.status_code == 403
             return
+        if before["state"] != "cancelled":
+            STREAM.append(json.dumps({"t": self._now(), "type": "cancel", "id": uid}))
         if before["state"] == "cancelled":
             assert reply.status_code == 200
         elif before["state"] == "rejected":
@@ -138,6 +153,8 @@ class ServiceMachine(RuleBasedStateMachine):
         cid = f"z{self.run}-{next(self.zones)}"
         reply = self.caa.put(f"/v1/constraints/{cid}", json=zone)
         assert reply.status_code == 200, reply.json()
+        event = {"t": start - lead, "type": "constraint", "nfz": {"id": cid, **zone}}
+        STREAM.append(json.dumps(event))
         touched = reply.json()["replanned"] + reply.json()["contingent"]
         for uid in touched:
             if uid in self.answers:
