@@ -72,12 +72,15 @@ class Server:
         self.url = f"http://127.0.0.1:{self.port}"
         self.proc: subprocess.Popen[bytes] | None = None
 
-    def start(self, fault: str | None = None, timeout: float = 180.0) -> Server:
+    def start(
+        self, fault: str | None = None, timeout: float = 180.0, extra: tuple[str, ...] = ()
+    ) -> Server:
         env = {**os.environ, "DTAPP_SERVICE_FAULT": fault or self.fault or ""}
         argv = [
             sys.executable, "-m", "dtapp.cli", "serve", str(self.map_file),
             "--db", str(self.db), "--port", str(self.port), "--tokens", str(self.tokens_file),
-            "--clock", self.clock, "--batch-window", str(self.window), "--quiet", *self.extra,
+            "--clock", self.clock, "--batch-window", str(self.window), "--quiet",
+            *self.extra, *extra,
         ]  # fmt: skip
         self.log = open(self.folder / "server.log", "ab")  # noqa: SIM115 - closed in stop
         self.proc = subprocess.Popen(argv, env=env, stdout=self.log, stderr=self.log)

@@ -291,10 +291,20 @@ def test_restart_rebuilds_the_same_airspace(server: Server, a: httpx.Client) -> 
     before = _valid_airspace(a)
     events = _events(a)
     server.kill()
-    server.start()
+    server.start()  # the controller restored from the log, without planning
     with server.client(USS_A) as again:
         assert _valid_airspace(again) == before
         assert _events(again) == events
+        t = float(again.get("/healthz").json()["t"])
+        late = put_operation(again, "after-restart", uav((11, 11, 0), (0, 0, 0), t + 25.0))
+        assert late.status_code == 200
+    # Planning every logged input again gives the logged decisions, the one taken by the
+    # restored controller included: restoring left the controller as planning would have.
+    server.kill()
+    server.start(extra=("--verify-db",))
+    with server.client(USS_A) as again:
+        assert _events(again)[-1]["id"] == "after-restart"
+        assert again.get("/v1/operations/after-restart").json() == late.json()
 
 
 def test_the_server_refuses_to_start_without_tokens(tmp_path: Path) -> None:

@@ -154,7 +154,9 @@ def test_a_kill_at_a_random_instant_under_concurrent_load(tmp_path: Path) -> Non
         assert len(rebuilt["scenario"]["uavs"]) == len(bodies)
         _events(server)
         server.kill()
-        server.start()
+        # Planning every input again agrees with the log, the decisions taken after the
+        # restored start included.
+        server.start(extra=("--verify-db",))
         assert _airspace(server) == rebuilt
     finally:
         server.stop()

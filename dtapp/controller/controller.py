@@ -18,6 +18,8 @@ from collections import Counter
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from dtapp.check.contingent import CONTINGENT_KEY, contingent_reason
 from dtapp.check.path_rules import path_violations
 from dtapp.errors import EventsError
@@ -121,6 +123,60 @@ class Controller:
         if not self.pending:
             return []
         return self._decide(self.config.window_end(self.pending[0].t))
+
+    # ------------------------------------------------------------------ restore
+
+    def restore_batch(self, events: Sequence[Any], logged: Sequence[dict[str, Any]]) -> None:
+        """Take requests decided together before, with the decisions then logged for them
+        (``decisions.jsonl`` rows), without planning: each accepted one gets its logged path
+        in the slot its batch gave it, each rejected one its reason (a service's restart)."""
+        checked = [self.reader.event(data) for data in events]
+        if not checked:
+            return
+        by_id = {row["id"]: row for row in logged}
+        d = float(by_id[checked[0].id]["t"])
+        self._advance(checked[-1].t, inclusive=False)
+        slots = []
+        for event in checked:
+            assert isinstance(event, RequestEvent)
+            slots.append(self.traffic.take(event.uav, max(float(event.uav.t_init[0]), d)))
+        for event, slot in zip(checked, slots, strict=True):
+            assert isinstance(event, RequestEvent)
+            row = by_id[event.id]
+            self.counts["requests"] += 1
+            self.state[event.id] = (row["event"], d)
+            self.counts[row["event"]] += 1
+            if row["event"] == "accepted":
+                path = _logged_path(event.id, row["path"])
+                self.traffic.set_t_init(slot, float(event.uav.t_init[0]))
+                self.traffic.put(slot, path)
+                self.live[event.id] = Operation(event.uav, path, 1, slot)
+            else:
+                self.traffic.free(slot)
+                reason = str(row.get("reason") or "not planned")
+                self.rejections[reason] += 1
+                self.archive.keep(Record(event.uav, None, reason=reason))
+        self.batches += 1
+
+    def restore_constraint(self, data: Any, logged: Sequence[dict[str, Any]]) -> None:
+        """Take a constraint announced before, with the decisions then logged for it, without
+        replanning: the flights it cut get their logged paths or contingent reasons."""
+        event = self.reader.event(data)
+        assert isinstance(event, ConstraintEvent)
+        self._advance(event.t, inclusive=False)
+        self.counts["constraints"] += 1
+        self.ctx.add_zone(event.nfz)
+        for row in logged:
+            op = self.live[row["id"]]
+            self.counts[row["event"]] += 1
+            if row["event"] == "replanned":
+                new = _logged_path(op.id, row["path"])
+                self.traffic.clear(op.slot)
+                op.replace_path(new)
+                self.traffic.put(op.slot, new)
+                op.contingent = None
+            else:
+                op.contingent = str(row.get("reason"))
 
     # ------------------------------------------------------------------ events
 
@@ -266,6 +322,11 @@ class Controller:
             extensions={CONTINGENT_KEY: contingent} if contingent else {},
         )
         return scenario, solution
+
+
+def _logged_path(uid: str, rows: list[list[float]]) -> UavPath:
+    table = np.asarray(rows, np.float64).reshape(-1, 4)
+    return UavPath(uid, table[:, :3].astype(np.int64), table[:, 3].copy())
 
 
 def _breach(scenario: Scenario, path: UavPath, zone: NoFlyZone) -> str | None:

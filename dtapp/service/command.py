@@ -63,6 +63,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         time_limit=(math.inf, "wall-clock seconds per batch (default none)"),
         defaults={name: getattr(planner, name) for name in BATCH_DEFAULTS},
     )
+    parser.add_argument(
+        "--verify-db",
+        action="store_true",
+        help="at start-up, plan every logged input again and check the decisions equal the "
+        "log (slow: as long as the planning it repeats)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no start-up line on stderr")
 
 
@@ -100,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     store = Store(args.db)
     prepare(store, args.db, map_scenario, config, args.clock)
     engine = Engine(map_scenario, config, store, args.clock, Faults.from_env())
-    engine.resume(engine.rebuild())
+    engine.resume(engine.rebuild(verify=args.verify_db))
     warm_up(map_scenario, config)
     worker = PlanningWorker(engine, args.batch_window)
     worker.start()

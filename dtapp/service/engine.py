@@ -4,11 +4,14 @@ them).
 
 Every change is committed before it is answered. The in-memory controller is never the
 record: at start-up it is rebuilt by taking again, in order, every input the store holds
-(the same batches, at the same instants), and the decisions it takes must equal the logged
-ones, byte for byte but for ``latency_s``: the controller is deterministic, so this is a
-check, not a hope. A constraint whose replanning a crash cut short is then applied again
-(it was journaled before its replanning began). Should a commit fail, the controller is
-rebuilt from the store, so memory never runs ahead of the record.
+(the same batches, at the same instants) with the decisions logged for it, without
+planning: each accepted flight in the slot its batch gave it, each replanned one with its
+logged path. ``dtapp serve --verify-db`` plans every input again instead and checks that
+the decisions equal the logged ones, byte for byte but for ``latency_s`` (the controller is
+deterministic, so this is a check, not a hope; it takes as long as the planning it
+repeats). A constraint whose replanning a crash cut short is then applied again (it was
+journaled before its replanning began). Should a commit fail, the controller is rebuilt
+from the store, so memory never runs ahead of the record.
 """
 
 from __future__ import annotations
@@ -85,35 +88,40 @@ class Engine:
 
     # ------------------------------------------------------------------ start-up
 
-    def rebuild(self) -> list[InputRow]:
-        """Take every applied input again (module docstring); returns the inputs still to
-        apply (a journaled constraint)."""
+    def rebuild(self, verify: bool = False) -> list[InputRow]:
+        """The controller as the store left it (module docstring); returns the inputs still
+        to apply (a journaled constraint). By default each input is taken with its logged
+        decisions, without planning; ``verify`` plans every one again and checks that the
+        decisions equal the log (as long as the planning it repeats)."""
         self.controller = Controller(self.map, self.config)
-        produced: list[Decision] = []
         rows = self.store.inputs()
         pending = [r for r in rows if not r.applied]
-        rows = [r for r in rows if r.applied]
-        k = 0
-        while k < len(rows):
-            group = [rows[k]]
-            while (
-                rows[k].kind == "request"
-                and k + len(group) < len(rows)
-                and rows[k + len(group)].batch == rows[k].batch
-            ):
-                group.append(rows[k + len(group)])
-            if rows[k].kind == "request":
-                produced += self.controller.submit_batch([r.event for r in group])
+        groups: list[list[InputRow]] = []
+        for row in (r for r in rows if r.applied):
+            if groups and groups[-1][0].batch == row.batch:
+                groups[-1].append(row)
             else:
-                produced += self.controller.submit(rows[k].event)
-            k += len(group)
-        logged = self.store.decisions()
-        again = [_timeless(d.to_json()) for d in produced]
-        if again != [_timeless(row) for row in logged[: len(again)]] or len(logged) > len(again):
-            raise DtappError(
-                "--db: the logged decisions do not replay: the database was written by "
-                "another version of dtapp or changed by hand"
-            )
+                groups.append([row])
+        logged = self.store.decisions_by_batch()
+        produced: list[Decision] = []
+        for group in groups:
+            first = group[0]
+            answers = logged.get(first.batch, [])
+            if first.kind == "request" and verify:
+                produced += self.controller.submit_batch([r.event for r in group])
+            elif first.kind == "request":
+                self.controller.restore_batch([r.event for r in group], answers)
+            elif first.kind == "constraint" and not verify:
+                self.controller.restore_constraint(first.event, answers)
+            else:
+                produced += self.controller.submit(first.event)
+        if verify:
+            again = [_timeless(d.to_json()) for d in produced]
+            if again != [_timeless(row) for row in self.store.decisions()]:
+                raise DtappError(
+                    "--verify-db: the logged decisions do not replay: the database was "
+                    "written by another version of dtapp or changed by hand"
+                )
         if self.t > self.controller.clock:
             self.controller.advance(self.t)
         return pending
@@ -175,7 +183,7 @@ class Engine:
                 for _, call, event in fresh:
                     Store.add_input(db, batch, "request", call.id, event, True)
                 for d in decisions:
-                    Store.add_decision(db, d.to_json())
+                    Store.add_decision(db, batch, d.to_json())
                 for _, call, _ in fresh:
                     row = answers.decided(
                         call.id, call.operator, call.request_id, call.body, by_id[call.id]
@@ -215,7 +223,7 @@ class Engine:
         with self.store.transaction() as db:
             Store.add_input(db, batch, "cancel", uid, event, True)
             for d in decisions:
-                Store.add_decision(db, d.to_json())
+                Store.add_decision(db, batch, d.to_json())
                 if d.id == uid:
                     new = answers.changed(row, d.to_json())
             Store.put_operation(db, new)
@@ -259,7 +267,7 @@ class Engine:
         row = ConstraintRow(cid, known.body, replanned, contingent)
         with self.store.transaction() as db:
             for d in decisions:
-                Store.add_decision(db, d)
+                Store.add_decision(db, batch, d)
                 op = self.store.operation(d["id"])
                 if op is not None:
                     Store.put_operation(db, answers.changed(op, d))

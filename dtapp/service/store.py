@@ -15,7 +15,8 @@ What it keeps:
   idempotency rules, state, version, OVN, path, reason).
 - ``constraints``: each constraint's body and, once applied, the operations it replanned or
   left contingent.
-- ``decisions``: the decision log of FORMATS.md, one JSON object a row, ``seq`` gap-free.
+- ``decisions``: the decision log of FORMATS.md, one JSON object a row, ``seq`` gap-free,
+  each with the batch number of the input it answers.
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ CREATE TABLE IF NOT EXISTS operations (
     reason TEXT);
 CREATE TABLE IF NOT EXISTS constraints (
     id TEXT PRIMARY KEY, body TEXT NOT NULL, replanned TEXT, contingent TEXT);
-CREATE TABLE IF NOT EXISTS decisions (seq INTEGER PRIMARY KEY, row TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS decisions (
+    seq INTEGER PRIMARY KEY, batch INTEGER NOT NULL, row TEXT NOT NULL);
 """
 
 
@@ -215,9 +217,18 @@ class Store:
     def mark_applied(db: sqlite3.Connection, batch: int) -> None:
         db.execute("UPDATE inputs SET applied = 1 WHERE batch = ?", (batch,))
 
+    def decisions_by_batch(self) -> dict[int, list[dict[str, Any]]]:
+        out: dict[int, list[dict[str, Any]]] = {}
+        for batch, row in self.db.execute("SELECT batch, row FROM decisions ORDER BY seq"):
+            out.setdefault(int(batch), []).append(json.loads(row))
+        return out
+
     @staticmethod
-    def add_decision(db: sqlite3.Connection, row: dict[str, Any]) -> None:
-        db.execute("INSERT INTO decisions (row) VALUES (?)", (json.dumps(row, allow_nan=False),))
+    def add_decision(db: sqlite3.Connection, batch: int, row: dict[str, Any]) -> None:
+        db.execute(
+            "INSERT INTO decisions (batch, row) VALUES (?, ?)",
+            (batch, json.dumps(row, allow_nan=False)),
+        )
 
     @staticmethod
     def put_operation(db: sqlite3.Connection, op: OperationRow) -> None:
