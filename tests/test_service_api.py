@@ -185,6 +185,17 @@ def test_not_json_gets_400_and_a_huge_body_413(a: httpx.Client) -> None:
         "/v1/operations/raw-1", content=huge, headers={"content-type": "application/json"}
     )
     assert reply.status_code == 413
+
+    def streamed() -> Iterator[bytes]:  # no Content-Length: chunked
+        yield b'{"request_id": "'
+        for _ in range(300):
+            yield b"x" * 4096
+        yield b'"}'
+
+    reply = a.put(
+        "/v1/operations/raw-1", content=streamed(), headers={"content-type": "application/json"}
+    )
+    assert reply.status_code == 413 and reply.json()["detail"].startswith("body: over")
     assert a.get("/v1/operations/raw-1").status_code == 404
 
 

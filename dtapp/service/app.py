@@ -49,7 +49,9 @@ def _errors(*codes: int) -> dict[int | str, dict[str, Any]]:
 
 
 class BodyLimit:
-    """ASGI middleware: 413 for a body over ``MAX_BODY`` bytes, declared or streamed."""
+    """ASGI middleware: 413 for a body over ``MAX_BODY`` bytes, declared or streamed. The
+    body is read here first (a streamed one cannot be refused halfway once the app reads
+    it), then handed to the app."""
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
@@ -62,25 +64,31 @@ class BodyLimit:
             if name == b"content-length" and value.isdigit() and int(value) > MAX_BODY:
                 await _too_large(send)
                 return
+        chunks: list[bytes] = []
         seen = 0
-
-        async def limited() -> Message:
-            nonlocal seen
+        while True:
             message = await receive()
-            if message["type"] == "http.request":
-                seen += len(message.get("body", b""))
-                if seen > MAX_BODY:
-                    raise _TooLarge
-            return message
+            if message["type"] != "http.request":
+                return  # the client went away
+            chunk = message.get("body", b"")
+            seen += len(chunk)
+            if seen > MAX_BODY:
+                await _too_large(send)
+                return
+            chunks.append(chunk)
+            if not message.get("more_body", False):
+                break
+        body = b"".join(chunks)
+        sent = False
 
-        try:
-            await self.app(scope, limited, send)
-        except _TooLarge:
-            await _too_large(send)
+        async def replay() -> Message:
+            nonlocal sent
+            if not sent:
+                sent = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()
 
-
-class _TooLarge(Exception):
-    pass
+        await self.app(scope, replay, send)
 
 
 async def _too_large(send: Send) -> None:
@@ -141,7 +149,7 @@ def create_app(engine: Engine, worker: PlanningWorker, tokens: Tokens | None) ->
 
     @app.get("/healthz", response_model=models.Health)
     def healthz() -> dict[str, Any]:
-        return {"status": "ok", "clock": engine.clock_mode, "t": engine.t}
+        return {"status": "ok", "clock": engine.clock_mode, "t": engine.now()}
 
     @app.put(
         "/v1/operations/{uid}",
