@@ -6,6 +6,10 @@ from __future__ import annotations
 
 import json
 import random
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -15,11 +19,11 @@ from dtapp.formats import jsontext
 from tests.service_server import AUTHORITY, Server, tiny_map, uav
 
 
-def _stream(seed: int) -> list[dict[str, Any]]:
+def _stream(seed: int, n: int = 24) -> list[dict[str, Any]]:
     rng = random.Random(seed)
     events: list[dict[str, Any]] = [{"format": "dtapp-events/1", "map": "service-map"}]
     t = 0.0
-    for k in range(24):
+    for k in range(n):
         t += rng.uniform(0.0, 4.0)
         hub = (rng.choice((0, 11)), rng.randrange(12), 0)
         delivery = (rng.randrange(3, 9), rng.randrange(12), 0)
@@ -69,6 +73,33 @@ def test_a_stream_through_the_server_decides_as_the_replay_in_process(
     summary = json.loads((remote / "summary.json").read_text())
     assert summary["requests"] == 24
     assert summary["accepted"] + summary["rejected"] == 24
+
+
+def test_ctrl_c_writes_what_the_service_decided(tmp_path: Path) -> None:
+    events = tmp_path / "day.jsonl"
+    events.write_text("".join(json.dumps(e) + "\n" for e in _stream(5, n=400)))
+    server = Server(tmp_path).start()
+    try:
+        out = tmp_path / "remote"
+        argv = [sys.executable, "-m", "dtapp.cli", "replay", str(events), "--server",
+                server.url, "--token", AUTHORITY, "--out", str(out), "--quiet"]  # fmt: skip
+        proc = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
+        with server.client(AUTHORITY) as http:
+            while len(http.get("/v1/events").json()["events"]) < 5:
+                assert proc.poll() is None
+                time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 130, err
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["interrupted"] is True
+        assert 5 <= summary["requests"] < 400
+        with server.client(AUTHORITY) as http:
+            logged = http.get("/v1/events", params={"limit": 10_000}).json()["events"]
+        rows = [json.loads(line) for line in (out / "decisions.jsonl").read_text().splitlines()]
+        assert rows == [{k: v for k, v in e.items() if k != "seq"} for e in logged]
+    finally:
+        server.stop()
 
 
 def test_replay_flags_are_checked(tmp_path: Path, capsys: Any) -> None:

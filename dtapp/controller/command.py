@@ -117,13 +117,35 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_remote(args: argparse.Namespace) -> int:
+    from rich.progress import TextColumn, TimeElapsedColumn
+
+    from dtapp.cli.progress import StderrBars
     from dtapp.errors import DtappError
     from dtapp.formats.events import open_events
     from dtapp.service.remote import replay_remote
 
     if len(args.files) != 1:
         raise DtappError("--server: give EVENTS alone (the service has its map)")
-    summary = replay_remote(open_events(args.files[0]), args.server, args.token, args.out)
+    with StderrBars(
+        TextColumn("{task.description}"), TimeElapsedColumn(), quiet=args.quiet
+    ) as bars:
+        task = bars.bar.add_task("replay", total=None)
+
+        def progress(clock: float, decided: int, accepted: int, sent: int) -> None:
+            share = f"{100.0 * accepted / decided:.1f}%" if decided else "-"
+            bars.bar.update(
+                task,
+                description=f"t={_clock(clock)}  {decided} requests decided by the service, "
+                f"{share} accepted",
+            )
+
+        try:
+            summary = replay_remote(
+                open_events(args.files[0]), args.server, args.token, args.out, progress
+            )
+        except DtappError:
+            bars.bar.update(task, visible=False)
+            raise
     if not args.quiet:
         print(
             f"{summary['requests']} requests: {summary['accepted']} accepted, "
@@ -132,7 +154,7 @@ def _run_remote(args: argparse.Namespace) -> int:
             f"{summary['wall_s']:.1f} s; wrote {args.out}",
             file=sys.stderr,
         )
-    return EXIT_OK
+    return EXIT_INTERRUPTED if summary["interrupted"] else EXIT_OK
 
 
 def _clock(seconds: float) -> str:

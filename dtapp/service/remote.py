@@ -12,7 +12,8 @@ On a wall clock the service decides at its own instants instead.
 
 A call that finds the service down (a restart) is retried for up to a minute. A refusal
 (4xx) stops the replay with the line's number and the service's message; the outputs are
-written only at the end, each complete or absent.
+written only at the end, each complete or absent. Ctrl-C stops sending and writes what the
+service decided so far.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 import os
 import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +31,9 @@ from dtapp.errors import DtappError, EventsError
 from dtapp.formats import jsontext
 from dtapp.formats.atomic import write_text_atomic
 from dtapp.formats.events import parse_line
+
+Progress = Callable[[float, int, int, int], None]
+"""``(the event's t, requests decided, accepted, requests sent)``, after each event."""
 
 RETRY_FOR = 60.0
 """Seconds a call is retried while the service cannot be reached."""
@@ -78,10 +83,15 @@ class Remote:
 
 
 def replay_remote(
-    lines: Any, url: str, token: str | None, out: str | os.PathLike[str]
+    lines: Any,
+    url: str,
+    token: str | None,
+    out: str | os.PathLike[str],
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
     """Send the stream ``lines`` to the service at ``url``; write the outputs into ``out``
-    and return the summary."""
+    and return the summary. Ctrl-C stops sending; the outputs then hold what was decided,
+    with ``"interrupted": true``."""
     from dtapp.controller.replay import AIRSPACE_SCENARIO, AIRSPACE_SOLUTION, DECISIONS, SUMMARY
 
     remote = Remote(url, token)
@@ -95,28 +105,37 @@ def replay_remote(
         clock = float(health["t"])
         seen_log = len(remote.events())
         header = False
-        for number, text in enumerate(lines, start=1):
-            if not text.strip():
-                continue
-            event = parse_line(text, number)
-            if not header:
-                header = True
-                continue
-            if not isinstance(event, dict) or not isinstance(event.get("t"), int | float):
-                raise EventsError(f"line {number}: t: an event needs a number t")
-            if manual and event["t"] > clock:
-                status, data = remote.call("POST", "/v1/clock", {"t": event["t"]})
-                _ok(status, data, f"line {number}: clock", number)
-                clock = float(event["t"])
-            method, path, body, ok = _call_of(event, number)
-            sent[event["type"]] += 1
-            begun = time.perf_counter()
-            status, data = remote.call(method, path, body)
-            if event["type"] == "request":
-                latency.append(time.perf_counter() - begun)
-            if status not in ok:
-                raise EventsError(f"line {number}: {data.get('detail', status)}")
-        if not header:
+        interrupted = False
+        decided = accepted = 0
+        try:
+            for number, text in enumerate(lines, start=1):
+                if not text.strip():
+                    continue
+                event = parse_line(text, number)
+                if not header:
+                    header = True
+                    continue
+                if not isinstance(event, dict) or not isinstance(event.get("t"), int | float):
+                    raise EventsError(f"line {number}: t: an event needs a number t")
+                if manual and event["t"] > clock:
+                    status, data = remote.call("POST", "/v1/clock", {"t": event["t"]})
+                    _ok(status, data, f"line {number}: clock", number)
+                    clock = float(event["t"])
+                method, path, body, ok = _call_of(event, number)
+                sent[event["type"]] += 1
+                begun = time.perf_counter()
+                status, data = remote.call(method, path, body)
+                if status not in ok:
+                    raise EventsError(f"line {number}: {data.get('detail', status)}")
+                if event["type"] == "request":
+                    latency.append(time.perf_counter() - begun)
+                    decided += 1
+                    accepted += data.get("state") == "accepted"
+                if progress is not None:
+                    progress(float(event["t"]), decided, accepted, sent["request"])
+        except KeyboardInterrupt:
+            interrupted = True  # the outputs hold what the service decided so far
+        if not header and not interrupted:
             raise EventsError("line 1: the stream is empty (expected its header)")
         rows = [_without_seq(r) for r in remote.events()[seen_log:]]
         status, airspace = remote.call("GET", "/v1/airspace")
@@ -129,6 +148,7 @@ def replay_remote(
     write_text_atomic(folder / AIRSPACE_SCENARIO, jsontext.dumps(airspace["scenario"]))
     write_text_atomic(folder / AIRSPACE_SOLUTION, jsontext.dumps(airspace["solution"]))
     summary = _summary(rows, sent, latency, time.perf_counter() - started, url)
+    summary["interrupted"] = interrupted
     write_text_atomic(folder / SUMMARY, jsontext.dumps(summary))
     return summary
 
