@@ -27,6 +27,7 @@ import numpy as np
 
 from dtapp.config import PlanConfig
 from dtapp.controller import Controller, ControllerConfig, Decision
+from dtapp.controller.operations import SpoolArchive
 from dtapp.errors import DtappError, EventsError
 from dtapp.formats import scenario_to_json, solution_to_json
 from dtapp.model import Scenario
@@ -84,7 +85,16 @@ class Engine:
         self.epoch = float(store.meta("epoch") or time.time())
         self.t = float(store.meta("clock") or 0.0)
         self.batch = store.last_batch()
-        self.controller = Controller(map_scenario, config)
+        self.archive: SpoolArchive | None = None
+        self.controller = self._new_controller()
+
+    def _new_controller(self) -> Controller:
+        # Landed and rejected flights are spooled to an unnamed temporary file, so memory
+        # follows the flights in the air, not the number served since the start.
+        if self.archive is not None:
+            self.archive.close()
+        self.archive = SpoolArchive(self.map.grid)
+        return Controller(self.map, self.config, archive=self.archive)
 
     # ------------------------------------------------------------------ start-up
 
@@ -93,7 +103,7 @@ class Engine:
         to apply (a journaled constraint). By default each input is taken with its logged
         decisions, without planning; ``verify`` plans every one again and checks that the
         decisions equal the log (as long as the planning it repeats)."""
-        self.controller = Controller(self.map, self.config)
+        self.controller = self._new_controller()
         rows = self.store.inputs()
         pending = [r for r in rows if not r.applied]
         groups: list[list[InputRow]] = []
