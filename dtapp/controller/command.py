@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Callable
+from typing import Any
 
 from dtapp.cli import argtypes
 from dtapp.cli.exits import EXIT_INTERRUPTED, EXIT_OK
@@ -18,9 +20,8 @@ BATCH_DEFAULTS = ("max_iterations", "neighbourhood_size", "repair_expansions", "
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    from dtapp.controller.config import DEFAULT_BATCH_WINDOW, ControllerConfig
+    from dtapp.controller.config import DEFAULT_BATCH_WINDOW
 
-    planner = ControllerConfig().plan
     parser.add_argument(
         "files",
         nargs="+",
@@ -40,6 +41,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help=f"seconds per batch of requests (default {DEFAULT_BATCH_WINDOW:g}; 0: each "
         "request decided alone as it arrives)",
     )
+    add_controller_flags(
+        parser,
+        "wall-clock seconds per batch (default none: decisions then depend on the stream and "
+        "seed alone)",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def add_controller_flags(parser: argparse.ArgumentParser, time_limit_help: str) -> None:
+    """The batch planner's flags, with the controller's defaults (``dtapp replay`` and
+    ``dtapp serve``)."""
+    from dtapp.controller.config import ControllerConfig
+
+    planner = ControllerConfig().plan
     parser.add_argument(
         "--max-expansions",
         type=argtypes.positive_int,
@@ -49,20 +64,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_plan_flags(
         parser,
         batch_solvers=False,
-        time_limit=(
-            math.inf,
-            "wall-clock seconds per batch (default none: decisions then "
-            "depend on the stream and seed alone)",
-        ),
+        time_limit=(math.inf, time_limit_help),
         defaults={name: getattr(planner, name) for name in BATCH_DEFAULTS},
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
 def run(args: argparse.Namespace) -> int:
-    from rich.progress import TextColumn, TimeElapsedColumn
-
-    from dtapp.cli.progress import StderrBars
     from dtapp.controller.config import ControllerConfig
     from dtapp.controller.replay import replay
     from dtapp.errors import DtappError
@@ -85,6 +92,34 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as err:
         raise DtappError(str(err)) from None
+    return _report(
+        args,
+        lambda progress: replay(map_scenario, open_events(events_file), args.out, config, progress),
+    )
+
+
+def _run_remote(args: argparse.Namespace) -> int:
+    from dtapp.errors import DtappError
+    from dtapp.formats.events import open_events
+    from dtapp.service.remote import replay_remote
+
+    if len(args.files) != 1:
+        raise DtappError("--server: give EVENTS alone (the service has its map)")
+    return _report(
+        args,
+        lambda progress: replay_remote(
+            open_events(args.files[0]), args.server, args.token, args.out, progress
+        ),
+    )
+
+
+def _report(args: argparse.Namespace, run_replay: Callable[[Any], dict[str, Any]]) -> int:
+    """Run a replay with its progress on stderr, then print its one-line summary."""
+    from rich.progress import TextColumn, TimeElapsedColumn
+
+    from dtapp.cli.progress import StderrBars
+    from dtapp.errors import DtappError
+
     with StderrBars(
         TextColumn("{task.description}"), TimeElapsedColumn(), quiet=args.quiet
     ) as bars:
@@ -99,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
             )
 
         try:
-            summary = replay(map_scenario, open_events(events_file), args.out, config, progress)
+            summary = run_replay(progress)
         except DtappError:
             bars.bar.update(task, visible=False)  # the error alone on stderr
             raise
@@ -110,47 +145,6 @@ def run(args: argparse.Namespace) -> int:
             f"{summary['rejected']} rejected, {summary['cancelled']} cancelled; "
             f"{summary['replanned']} replanned, {summary['contingent']} contingent; "
             f"decision latency p50 {latency['p50']:.3f} s, p95 {latency['p95']:.3f} s; "
-            f"{summary['wall_s']:.1f} s; wrote {args.out}",
-            file=sys.stderr,
-        )
-    return EXIT_INTERRUPTED if summary["interrupted"] else EXIT_OK
-
-
-def _run_remote(args: argparse.Namespace) -> int:
-    from rich.progress import TextColumn, TimeElapsedColumn
-
-    from dtapp.cli.progress import StderrBars
-    from dtapp.errors import DtappError
-    from dtapp.formats.events import open_events
-    from dtapp.service.remote import replay_remote
-
-    if len(args.files) != 1:
-        raise DtappError("--server: give EVENTS alone (the service has its map)")
-    with StderrBars(
-        TextColumn("{task.description}"), TimeElapsedColumn(), quiet=args.quiet
-    ) as bars:
-        task = bars.bar.add_task("replay", total=None)
-
-        def progress(clock: float, decided: int, accepted: int, sent: int) -> None:
-            share = f"{100.0 * accepted / decided:.1f}%" if decided else "-"
-            bars.bar.update(
-                task,
-                description=f"t={_clock(clock)}  {decided} requests decided by the service, "
-                f"{share} accepted",
-            )
-
-        try:
-            summary = replay_remote(
-                open_events(args.files[0]), args.server, args.token, args.out, progress
-            )
-        except DtappError:
-            bars.bar.update(task, visible=False)
-            raise
-    if not args.quiet:
-        print(
-            f"{summary['requests']} requests: {summary['accepted']} accepted, "
-            f"{summary['rejected']} rejected, {summary['cancelled']} cancelled; "
-            f"{summary['replanned']} replanned, {summary['contingent']} contingent; "
             f"{summary['wall_s']:.1f} s; wrote {args.out}",
             file=sys.stderr,
         )

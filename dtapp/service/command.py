@@ -9,13 +9,12 @@ with; a restart must give the same (a one-line error names the flag otherwise).
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 from dtapp.cli import argtypes
 from dtapp.cli.exits import EXIT_OK
-from dtapp.cli.planflags import add_plan_flags, plan_config
-from dtapp.controller.command import BATCH_DEFAULTS
+from dtapp.cli.planflags import plan_config
+from dtapp.controller.command import add_controller_flags
 
 DEFAULT_WINDOW = 0.2
 """Wall seconds: operation requests that arrive this close to the first one waiting are
@@ -23,9 +22,6 @@ decided as one batch."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    from dtapp.controller.config import ControllerConfig
-
-    planner = ControllerConfig().plan
     parser.add_argument("map", help="the map: a dtapp-scenario/1 file with no UAVs")
     parser.add_argument("--db", required=True, help="the SQLite database (made if absent)")
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on")
@@ -51,18 +47,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_WINDOW,
         help=f"wall seconds that gather requests into one batch (default {DEFAULT_WINDOW:g})",
     )
-    parser.add_argument(
-        "--max-expansions",
-        type=argtypes.positive_int,
-        default=ControllerConfig.max_expansions,
-        help="expansions one leg search may take before its request is rejected",
-    )
-    add_plan_flags(
-        parser,
-        batch_solvers=False,
-        time_limit=(math.inf, "wall-clock seconds per batch (default none)"),
-        defaults={name: getattr(planner, name) for name in BATCH_DEFAULTS},
-    )
+    # A wall-clock cap would make the decisions depend on the machine, and --verify-db
+    # could then refuse a database its own server wrote.
+    add_controller_flags(parser, "wall-clock seconds per batch (default none)")
     parser.add_argument(
         "--verify-db",
         action="store_true",
