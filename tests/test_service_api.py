@@ -331,3 +331,32 @@ def test_the_server_refuses_to_start_without_tokens(tmp_path: Path) -> None:
     assert done.returncode == 2
     assert done.stderr.startswith("dtapp: error: --tokens: required")
     assert not (tmp_path / "x.sqlite").exists()
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--max-expansions", "777"], "made with other planner settings (max_expansions: 100000"),
+        (["--clock", "wall"], "made with --clock manual"),
+    ],
+)
+def test_a_database_refuses_other_settings(tmp_path: Path, flags: list[str], message: str) -> None:
+    import subprocess
+    import sys
+
+    from dtapp import parse_scenario
+    from dtapp.controller import ControllerConfig
+    from dtapp.service.setup import prepare
+    from dtapp.service.store import Store
+    from tests.service_server import tiny_map
+
+    server = Server(tmp_path)
+    store = Store(server.db)
+    prepare(store, server.db, parse_scenario(tiny_map()), ControllerConfig(batch_window=0.0),
+            "manual")  # fmt: skip
+    store.close()
+    argv = [sys.executable, "-m", "dtapp.cli", "serve", str(server.map_file), "--db",
+            str(server.db), "--no-auth", "--clock", "manual", *flags]  # fmt: skip
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert message in done.stderr and done.stderr.count("\n") == 1, done.stderr
