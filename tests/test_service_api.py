@@ -84,6 +84,12 @@ def test_calls_without_a_known_token_get_401(server: Server, header: str | None)
             assert "Authorization" in reply.json()["detail"]
         reply = put_operation(http, "x", uav((0, 0, 0), (5, 5, 0), 10.0))
         assert reply.status_code == 401
+        # Before anything about the body: not JSON, or breaking the formats.
+        raw = http.put(
+            "/v1/operations/x", content=b"{", headers={"content-type": "application/json"}
+        )
+        assert raw.status_code == 401
+        assert put_operation(http, "x", {"speed": "fast"}).status_code == 401
 
 
 def test_an_accepted_operation_is_answered_and_read_back(a: httpx.Client) -> None:

@@ -118,19 +118,6 @@ def create_app(engine: Engine, worker: PlanningWorker, tokens: Tokens | None) ->
             local.store = Store(db_path)
         return local.store
 
-    @app.exception_handler(Refusal)
-    async def refused(_: Request, exc: Refusal) -> JSONResponse:
-        return JSONResponse({"detail": exc.detail}, status_code=exc.status)
-
-    @app.exception_handler(RequestValidationError)
-    async def invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
-        first = exc.errors()[0] if exc.errors() else {"loc": ("body",), "msg": "invalid"}
-        where = [str(p) for p in first.get("loc", ()) if p != "body"]
-        if first.get("type") == "json_invalid":
-            return JSONResponse({"detail": f"body: not JSON: {first['msg']}"}, status_code=400)
-        path = ".".join(where) or "body"
-        return JSONResponse({"detail": f"{path}: {first['msg']}"}, status_code=422)
-
     def caller(authorization: Annotated[str | None, Header()] = None) -> Caller:
         if tokens is None:
             return LOCAL
@@ -141,6 +128,23 @@ def create_app(engine: Engine, worker: PlanningWorker, tokens: Tokens | None) ->
         if found is None:
             raise Refusal(401, "Authorization: unknown token")
         return found
+
+    @app.exception_handler(Refusal)
+    async def refused(_: Request, exc: Refusal) -> JSONResponse:
+        return JSONResponse({"detail": exc.detail}, status_code=exc.status)
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
+        try:  # a caller without a known token learns nothing of its body
+            caller(request.headers.get("authorization"))
+        except Refusal as refusal:
+            return JSONResponse({"detail": refusal.detail}, status_code=refusal.status)
+        first = exc.errors()[0] if exc.errors() else {"loc": ("body",), "msg": "invalid"}
+        where = [str(p) for p in first.get("loc", ()) if p != "body"]
+        if first.get("type") == "json_invalid":
+            return JSONResponse({"detail": f"body: not JSON: {first['msg']}"}, status_code=400)
+        path = ".".join(where) or "body"
+        return JSONResponse({"detail": f"{path}: {first['msg']}"}, status_code=422)
 
     Who = Annotated[Caller, Depends(caller)]
 
