@@ -366,3 +366,36 @@ def test_a_database_refuses_other_settings(tmp_path: Path, flags: list[str], mes
     done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
     assert message in done.stderr and done.stderr.count("\n") == 1, done.stderr
+
+
+def test_the_wall_clock(tmp_path: Path) -> None:
+    server = Server(tmp_path, clock="wall").start()
+    try:
+        with server.client(AUTHORITY) as caa, server.client(USS_A) as a:
+            first = caa.get("/healthz").json()
+            assert first["clock"] == "wall" and first["t"] > 0.0
+            refused = caa.post("/v1/clock", json={"t": first["t"] + 100.0})
+            assert refused.status_code == 409 and "wall clock" in refused.json()["detail"]
+            now = float(a.get("/healthz").json()["t"])
+            assert now >= first["t"]
+            late = put_operation(a, "w-late", uav((0, 0, 0), (5, 5, 0), now - 1.0))
+            assert late.status_code == 422 and "uav.t_init" in late.json()["detail"]
+            reply = put_operation(a, "w-1", uav((0, 0, 0), (5, 5, 0), now + 30.0))
+            assert reply.status_code == 200 and reply.json()["state"] == "accepted"
+            assert reply.json()["path"][0][3] >= now + 30.0
+            assert caa.get("/v1/events").json()["events"][0]["t"] >= now
+    finally:
+        server.stop()
+
+
+def test_no_auth_listens_on_the_loopback_only(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    server = Server(tmp_path)
+    argv = [sys.executable, "-m", "dtapp.cli", "serve", str(server.map_file), "--db",
+            str(server.db), "--no-auth", "--host", "0.0.0.0"]  # fmt: skip
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.startswith("dtapp: error: --host: --no-auth listens on 127.0.0.1 only")
+    assert not server.db.exists()
