@@ -130,7 +130,9 @@ def test_a_kill_at_a_random_instant_under_concurrent_load(tmp_path: Path) -> Non
     ]
     for thread in threads:
         thread.start()
-    while len(acked) < 6:
+    give_up = time.monotonic() + 300.0
+    while len(acked) < 6 and any(t.is_alive() for t in threads):
+        assert time.monotonic() < give_up, "no answers under load"
         time.sleep(0.01)
     time.sleep(rng.uniform(0.0, 0.5))
     server.kill()
