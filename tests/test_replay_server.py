@@ -84,9 +84,10 @@ def test_ctrl_c_writes_what_the_service_decided(tmp_path: Path) -> None:
         argv = [sys.executable, "-m", "dtapp.cli", "replay", str(events), "--server",
                 server.url, "--token", AUTHORITY, "--out", str(out), "--quiet"]  # fmt: skip
         proc = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
+        give_up = time.monotonic() + 300.0
         with server.client(AUTHORITY) as http:
             while len(http.get("/v1/events").json()["events"]) < 5:
-                assert proc.poll() is None
+                assert proc.poll() is None and time.monotonic() < give_up
                 time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=120)
