@@ -83,3 +83,37 @@ def test_out_of_range_coordinates_and_duplicate_stats_keys() -> None:
         parse_solution(loads(text + '"stats": {"conflicts": 3, "conflicts": 0}}'))
     with pytest.raises(SolutionError, match=r"^reasons\.u1: key given more than once"):
         parse_solution(loads(text + '"reasons": {"u1": "a", "u1": "b"}}'))
+
+
+def test_the_streamed_solution_text_is_the_same_bytes() -> None:
+    """``write_solution_text`` (one path at a time) writes what ``jsontext.dumps`` of the
+    whole solution's JSON writes, on seeded random solutions of every shape."""
+    import io
+
+    import numpy as np
+
+    from dtapp.formats import jsontext, solution_to_json
+    from dtapp.formats.solution import write_solution_text
+    from dtapp.model import Solution, UavPath
+
+    rng = np.random.default_rng(11)
+    for n in (0, 1, 2, 7):
+        paths = []
+        for k in range(n):
+            rows = int(rng.integers(1, 6))
+            cells = rng.integers(0, 9, (rows, 3))
+            extensions = {"x-note": [k, "a"]} if k % 2 else {}
+            paths.append(UavPath(f"u{k}", cells, np.cumsum(rng.random(rows)), extensions))
+        for partial in (False, True):
+            solution = Solution(
+                scenario="s",
+                status="partial" if partial else "solved",
+                paths=tuple(paths),
+                rejected=("r1",) if partial else (),
+                reasons={"r1": "no path"} if partial else {},
+                stats={"flowtime": float(rng.random()), "count": np.int64(n)},
+                extensions={"x-contingent": {"u0": "rule 4"}} if partial and n else {},
+            )
+            handle = io.StringIO()
+            write_solution_text(solution, handle)
+            assert handle.getvalue() == jsontext.dumps(solution_to_json(solution))

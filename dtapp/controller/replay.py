@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from dtapp.errors import EventsError
-from dtapp.formats import jsontext, scenario_to_json, solution_to_json
+from dtapp.formats import jsontext, save_solution, scenario_to_json
 from dtapp.formats.atomic import atomic_path, write_text_atomic
 from dtapp.formats.events import parse_line
 from dtapp.model import Scenario
@@ -84,7 +84,7 @@ def replay(
         decided_rss = _peak_rss_mb()
         scenario, solution = controller.airspace()
         write_text_atomic(folder / AIRSPACE_SCENARIO, jsontext.dumps(scenario_to_json(scenario)))
-        write_text_atomic(folder / AIRSPACE_SOLUTION, jsontext.dumps(solution_to_json(solution)))
+        save_solution(solution, folder / AIRSPACE_SOLUTION)
         summary = _summary(controller, time.perf_counter() - started, interrupted)
         summary["flowtime"] = solution.stats["flowtime"]
         summary["peak_rss_before_airspace_mb"] = decided_rss

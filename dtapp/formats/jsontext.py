@@ -73,10 +73,11 @@ def _is_scalar(value: Any) -> bool:
     return value is None or isinstance(value, str | int | float | bool)
 
 
-def dumps(value: Any) -> str:
-    """Deterministic, readable JSON text ending in a newline."""
+def dumps(value: Any, level: int = 0) -> str:
+    """Deterministic, readable JSON text ending in a newline (``level``: as nested that deep
+    in a larger document, for writers that stream one)."""
     out: list[str] = []
-    _dump(value, 0, out)
+    _dump(value, level, out)
     out.append("\n")
     return "".join(out)
 

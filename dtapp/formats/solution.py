@@ -7,15 +7,17 @@ never as an unreadable file. Files are written atomically.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
 from dtapp.errors import SolutionError
 from dtapp.formats import jsontext
-from dtapp.formats.atomic import write_text_atomic
+from dtapp.formats.atomic import atomic_path
 from dtapp.formats.checks import INT_LIMIT, ROOT, Reader, describe, join
 from dtapp.formats.reading import check_format, loads, read_text
 from dtapp.model import STATUSES, Solution, UavPath
@@ -97,16 +99,7 @@ def solution_to_json(solution: Solution) -> dict[str, Any]:
         "format": SOLUTION_FORMAT,
         "scenario": solution.scenario,
         "status": solution.status,
-        "paths": [
-            {
-                "uav": p.uav,
-                "waypoints": [
-                    [*cell, t] for cell, t in zip(p.cells.tolist(), p.times.tolist(), strict=True)
-                ],
-                **p.extensions,
-            }
-            for p in solution.paths
-        ],
+        "paths": [_path_json(p) for p in solution.paths],
     }
     if solution.rejected or solution.status == "partial":
         out["rejected"] = list(solution.rejected)
@@ -129,6 +122,33 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def _path_json(p: UavPath) -> dict[str, Any]:
+    rows = [[*cell, t] for cell, t in zip(p.cells.tolist(), p.times.tolist(), strict=True)]
+    return {"uav": p.uav, "waypoints": rows, **p.extensions}
+
+
+_PATHS_MARK = "\x00paths\x00"
+
+
+def write_solution_text(solution: Solution, handle: TextIO) -> None:
+    """Write ``jsontext.dumps(solution_to_json(solution))`` to ``handle`` one path at a
+    time: the same bytes, without the whole day's rows as Python lists and text at once (a
+    controller's final airspace holds every flight of the day)."""
+    if not solution.paths:
+        handle.write(jsontext.dumps(solution_to_json(solution)))
+        return
+    marked = solution_to_json(dataclasses.replace(solution, paths=()))
+    marked["paths"] = [_PATHS_MARK]
+    before, after = jsontext.dumps(marked).split(f"[{json.dumps(_PATHS_MARK)}]")
+    handle.write(before + "[\n")
+    last = len(solution.paths) - 1
+    for k, p in enumerate(solution.paths):
+        handle.write("    " + jsontext.dumps(_path_json(p), level=2)[:-1])
+        handle.write(",\n" if k < last else "\n")
+    handle.write("  ]" + after)
+
+
 def save_solution(solution: Solution, path: str | os.PathLike[str]) -> None:
     """Write the solution atomically."""
-    write_text_atomic(path, jsontext.dumps(solution_to_json(solution)))
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as handle:
+        write_solution_text(solution, handle)
