@@ -55,7 +55,7 @@ def main() -> int:
     flags = {k: v for k, v in vars(args).items() if k not in ("out", "windows")}
     if not events.exists() or not _same_flags(day_flags, flags):
         day_flags.unlink(missing_ok=True)
-        _dtapp(
+        run_dtapp(
             "generate",
             "day",
             "--requests",
@@ -78,7 +78,7 @@ def main() -> int:
         day_flags.write_text(json.dumps(flags))
     record: dict[str, Any] = {
         "date": dt.date.today().isoformat(),
-        "machine": _machine(),
+        "machine": machine_name(),
         "commit": subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
         ).stdout.strip(),
@@ -90,7 +90,7 @@ def main() -> int:
     for window in args.windows:
         folder = out / f"window-{window:g}"
         if not (folder / "summary.json").exists():
-            _dtapp(
+            run_dtapp(
                 "replay",
                 str(the_map),
                 str(events),
@@ -101,7 +101,7 @@ def main() -> int:
                 "--quiet",
             )
         summary = json.loads((folder / "summary.json").read_text())
-        valid = _dtapp_ok(
+        valid = dtapp_ok(
             "validate",
             str(folder / "airspace.scenario.json"),
             str(folder / "airspace.solution.json"),
@@ -188,16 +188,17 @@ def _same_flags(path: Path, flags: dict[str, Any]) -> bool:
     return path.exists() and json.loads(path.read_text()) == flags
 
 
-def _dtapp(*argv: str) -> None:
+def run_dtapp(*argv: str) -> None:
+    """A ``dtapp`` command in a child process (the benchmarks' own command lines)."""
     subprocess.run([sys.executable, "-m", "dtapp.cli", *argv], check=True)
 
 
-def _dtapp_ok(*argv: str) -> bool:
+def dtapp_ok(*argv: str) -> bool:
     done = subprocess.run([sys.executable, "-m", "dtapp.cli", *argv], capture_output=True)
     return done.returncode == 0
 
 
-def _machine() -> str:
+def machine_name() -> str:
     sys.path.insert(0, os.fspath(Path(__file__).resolve().parent.parent))
     from benchmarks.harness import machine
 

@@ -34,6 +34,9 @@ from typing import Any
 
 import httpx
 
+sys.path.insert(0, os.fspath(Path(__file__).resolve().parent.parent))
+from benchmarks.bench_day import dtapp_ok, machine_name, run_dtapp
+
 GOALS = {"decisions_per_s": 20.0, "p95_s": 1.0}
 ROOT = Path(__file__).resolve().parent
 
@@ -55,7 +58,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         pool, the_map = work / "pool.jsonl", work / "map.json"
-        _dtapp("generate", "day", "--requests", "20000", "--hours", "1", "--hubs", "8",
+        run_dtapp("generate", "day", "--requests", "20000", "--hours", "1", "--hubs", "8",
                "--constraints", "0", "--cancel-share", "0", "--seed", str(args.seed),
                "-o", str(pool), "--map-out", str(the_map))  # fmt: skip
         tokens = {secrets.token_hex(16): {"name": f"uss-{k}", "role": "operator"}
@@ -101,11 +104,11 @@ def main() -> int:
             log.close()
         (work / "a.scenario.json").write_text(json.dumps(airspace["scenario"]))
         (work / "a.solution.json").write_text(json.dumps(airspace["solution"]))
-        valid = _dtapp_ok("validate", str(work / "a.scenario.json"), str(work / "a.solution.json"))
+        valid = dtapp_ok("validate", str(work / "a.scenario.json"), str(work / "a.solution.json"))
     solution = airspace["solution"]
     record: dict[str, Any] = {
         "date": dt.date.today().isoformat(),
-        "machine": _machine(),
+        "machine": machine_name(),
         "commit": subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
         ).stdout.strip(),
@@ -181,24 +184,6 @@ def _wait(url: str, server: subprocess.Popen[bytes]) -> None:
             pass
         time.sleep(0.2)
     raise SystemExit("dtapp serve did not start")
-
-
-def _dtapp(*argv: str) -> None:
-    subprocess.run([sys.executable, "-m", "dtapp.cli", *argv], check=True)
-
-
-def _dtapp_ok(*argv: str) -> bool:
-    return (
-        subprocess.run([sys.executable, "-m", "dtapp.cli", *argv], capture_output=True).returncode
-        == 0
-    )
-
-
-def _machine() -> str:
-    sys.path.insert(0, os.fspath(ROOT.parent))
-    from benchmarks.harness import machine
-
-    return machine()
 
 
 if __name__ == "__main__":

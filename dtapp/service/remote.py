@@ -107,6 +107,7 @@ def replay_remote(
         header = False
         interrupted = False
         decided = accepted = 0
+        in_flight: tuple[str, str, Any] | None = None
         try:
             for number, text in enumerate(lines, start=1):
                 if not text.strip():
@@ -119,12 +120,14 @@ def replay_remote(
                     raise EventsError(f"line {number}: t: an event needs a number t")
                 if manual and event["t"] > clock:
                     status, data = remote.call("POST", "/v1/clock", {"t": event["t"]})
-                    _ok(status, data, f"line {number}: clock", number)
+                    _ok(status, data, f"line {number}: clock")
                     clock = float(event["t"])
                 method, path, body, ok = _call_of(event, number)
                 sent[event["type"]] += 1
                 begun = time.perf_counter()
+                in_flight = (method, path, body)
                 status, data = remote.call(method, path, body)
+                in_flight = None
                 if status not in ok:
                     raise EventsError(f"line {number}: {data.get('detail', status)}")
                 if event["type"] == "request":
@@ -135,6 +138,10 @@ def replay_remote(
                     progress(float(event["t"]), decided, accepted, sent["request"])
         except KeyboardInterrupt:
             interrupted = True  # the outputs hold what the service decided so far
+            if in_flight is not None:
+                # The service may still commit the call it was answering: every call is
+                # idempotent, so taking its answer again waits for that decision.
+                remote.call(*in_flight)
         if not header and not interrupted:
             raise EventsError("line 1: the stream is empty (expected its header)")
         rows = [_without_seq(r) for r in remote.events()[seen_log:]]
@@ -189,7 +196,7 @@ def _call_of(event: dict[str, Any], number: int) -> tuple[str, str, Any, tuple[i
     raise EventsError(f"line {number}: type: must be request, constraint or cancel")
 
 
-def _ok(status: int, data: Any, what: str, number: int | None = None) -> None:
+def _ok(status: int, data: Any, what: str) -> None:
     if status != 200:
         detail = data.get("detail", status) if isinstance(data, dict) else status
         raise DtappError(f"--server: {what}: {status}: {detail}")
@@ -233,5 +240,4 @@ def _summary(
             "what": "each request's round trip over HTTP",
         },
         "wall_s": wall,
-        "interrupted": False,
     }
