@@ -192,10 +192,15 @@ class SoftObstacles:
     t1: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     p0: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
     p1: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    hard: frozenset[int] = frozenset()
+    """Rows that are obstacles, not soft ones (as ``TrafficIndex.insert``'s ``hard``);
+    replaced, never changed in place."""
 
-    def insert(self, row: int, segments: Segments) -> None:
-        """Add UAV ``row``'s path (replacing any path it had)."""
+    def insert(self, row: int, segments: Segments, hard: bool = False) -> None:
+        """Add UAV ``row``'s path (replacing any path it had); ``hard``: see :attr:`hard`."""
         self.remove(row)
+        if hard:
+            self.hard = self.hard | {row}
         self.uav = np.concatenate([self.uav, np.full(len(segments), row, np.int32)])
         self.t0 = np.concatenate([self.t0, segments.t0])
         self.t1 = np.concatenate([self.t1, segments.t1])
@@ -204,6 +209,8 @@ class SoftObstacles:
 
     def remove(self, row: int) -> None:
         """Drop UAV ``row``'s path, if any."""
+        if row in self.hard:
+            self.hard = self.hard - {row}
         keep = self.uav != row
         if keep.all():
             return
@@ -212,6 +219,9 @@ class SoftObstacles:
 
     def rows(self) -> set[int]:
         return set(np.unique(self.uav).tolist())
+
+    def hard_rows(self) -> set[int]:
+        return set(self.hard)
 
     def candidates(
         self,

@@ -99,7 +99,7 @@ from dtapp.kernels.sfipp_layout import (
 )
 from dtapp.kernels.sfipp_moves import Leg, move_funcs
 from dtapp.kernels.sfipp_queue import C_MAX, queue_funcs
-from dtapp.kernels.traffic_queries import Query, query_funcs
+from dtapp.kernels.traffic_queries import HARD, Query, query_funcs
 
 CONSTRAINT_ROUNDS = 64
 """Passes of the move and take-off constraints over a departure (each moves it on)."""
@@ -474,6 +474,8 @@ def search_kernels() -> SearchKernels:
                                 if is_goal:  # the handover wait; the union with the move's
                                     cnt += fn.hover_count(tr.q, there, g2, goal_wait, stamp)
                                 c_new = ti.min(cn + cnt, C_MAX)
+                                if c_new >= HARD:
+                                    continue  # it meets a hard row
                             f2 = g2 + hn
                             if f2 > deadline:
                                 pruned_deadline = 1

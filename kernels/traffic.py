@@ -22,6 +22,7 @@ from dtapp.kernels.hashgrid import CELL_LIMIT, hash_funcs
 from dtapp.kernels.runtime import F64_1, F64_2, I32_1, I32_2, compile_kernel, taichi
 from dtapp.kernels.traffic_geometry import probe_geometry
 from dtapp.kernels.traffic_queries import (
+    ALIVE_HARD,
     EXITS,
     LATE_MARGIN,
     WINDOWS,
@@ -47,7 +48,8 @@ __all__ = [
 
 # segment pool columns (f64): t0, t1, p0 x y z, u x y z (velocity)
 SEG_F = 8
-# segment pool columns (i32): uav, alive, first cell listed (time bucket, cell x, cell y)
+# segment pool columns (i32): uav, alive (0 dead, 1 soft, ALIVE_HARD hard), first cell listed
+# (time bucket, cell x, cell y)
 SEG_I = 5
 # entry columns (i32): segment, next entry, time bucket, cell x, cell y
 ENT_I = 5
@@ -104,6 +106,7 @@ class TrafficIndex:
         self._rows: dict[int, tuple[int, int]] = {}
         self._paths: dict[int, Segments] = {}
         """Each row's segments as inserted (compaction re-inserts them bit for bit)."""
+        self._hard: set[int] = set()
         self._buckets = (0, -1)
         """First and last time bucket any segment inserted since the last compaction lists."""
         self._found = np.zeros(1024, np.int32)
@@ -115,8 +118,16 @@ class TrafficIndex:
     def rows(self) -> set[int]:
         return set(self._rows)
 
-    def insert(self, row: int, segments: Segments) -> None:
-        """Add UAV ``row``'s path, replacing any path it had."""
+    def hard_rows(self) -> set[int]:
+        """The rows inserted hard (see :meth:`insert`)."""
+        return set(self._hard)
+
+    def insert(self, row: int, segments: Segments, hard: bool = False) -> None:
+        """Add UAV ``row``'s path, replacing any path it had.
+
+        A ``hard`` row is an obstacle, not a soft one: a search never takes a move or a
+        handover that meets it (the approved flights of a controller); the other rows'
+        meetings count as conflicts."""
         self.remove(row)
         n = len(segments)
         if n == 0:
@@ -131,7 +142,9 @@ class TrafficIndex:
         block[:, 2:5] = segments.p0
         block[:, 5:8] = (segments.p1 - segments.p0) / span[:, None]
         self.seg_i[start : start + n, 0] = row
-        self.seg_i[start : start + n, 1] = 1
+        self.seg_i[start : start + n, 1] = ALIVE_HARD if hard else 1
+        if hard:
+            self._hard.add(row)
         lo32, hi32 = lo.astype(np.int32), hi.astype(np.int32)
         self.seg_i[start : start + n, 2:5] = lo32
         self.seg_p1[start : start + n] = segments.p1
@@ -153,11 +166,24 @@ class TrafficIndex:
         if span is None:
             return
         del self._paths[row]
+        self._hard.discard(row)
         start, n = span
         self.seg_i[start : start + n, 1] = 0
         self.n_dead += n
         if self.n_dead > self.n_seg - self.n_dead:
             self._compact()
+
+    def set_hard(self, row: int, hard: bool = True) -> None:
+        """Make UAV ``row``'s path hard (or soft again) in place (see :meth:`insert`)."""
+        span = self._rows.get(row)
+        if span is None:
+            raise KeyError(f"row {row} has no path in the index")
+        start, n = span
+        self.seg_i[start : start + n, 1] = ALIVE_HARD if hard else 1
+        if hard:
+            self._hard.add(row)
+        else:
+            self._hard.discard(row)
 
     def _cell_ranges(self, segments: Segments) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         g = self.grid
@@ -193,12 +219,13 @@ class TrafficIndex:
     def _compact(self) -> None:
         """Rebuild pool and lists from the living segments (amortised over removals)."""
         living = [(row, self._segments_of(row)) for row in sorted(self._rows)]
+        hard = self._hard
         self.n_seg = self.n_ent = self.n_dead = 0
         self.head.fill(-1)
-        self._rows = {}
+        self._rows, self._hard = {}, set()
         self._buckets = (0, -1)
         for row, segments in living:
-            self.insert(row, segments)
+            self.insert(row, segments, row in hard)
 
     def _segments_of(self, row: int) -> Segments:
         return self._paths[row]

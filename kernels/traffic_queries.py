@@ -44,12 +44,21 @@ WINDOWS = 1024
 found, where the reference would look further)."""
 EXITS = 8
 """Most ground take-off candidates one query returns (the earliest)."""
+HARD = 1 << 27
+"""Added once to a count that meets a *hard* row (``TrafficIndex.insert``'s ``hard``): a
+count at or above it means the move meets an obstacle the search may not touch. Counts of
+distinct UAVs stay far below it, and two such counts plus a node's own stay below
+:data:`~dtapp.kernels.sfipp_queue.C_MAX`."""
+ALIVE_HARD = 2
+"""The pool's ``alive`` column of a hard row's segments (1: soft, 0: dead)."""
 LATE_MARGIN = 1e-3
 """Seconds a late entry (``SearchOptions.late_entries``) departs after the instant the
 traffic it waits for is out of reach: the UAV it let pass then has every way of leaving
 that opens the gap, and none that float noise closes."""
 # Kernels freeze globals as constants; these are read inside Taichi functions.
 PLAN_MARGIN_K = PLAN_MARGIN
+HARD_K = HARD
+ALIVE_HARD_K = ALIVE_HARD
 LATE_MARGIN_K = LATE_MARGIN
 
 
@@ -154,7 +163,7 @@ class QueryFuncs:
     transition_count: Any
     """``(q, h, h2, g, hover, x, d, stamp)``: the other UAVs met hovering at ``h`` from
     ``g`` (if ``hover``) then moving to ``h2`` departing at ``x``, not yet marked with
-    ``stamp``; marks them."""
+    ``stamp``; marks them. Plus :data:`HARD` if one of them is a hard row."""
     hover_count: Any
     """``(q, p, t, wait, stamp)``: likewise, hovering at ``p`` on ``[t, t + wait]``."""
     free_until: Any
@@ -282,6 +291,8 @@ def query_funcs() -> QueryFuncs:
         if hit != 0:
             q.mark[q.seg_i[k, 0]] = st.stamp
             st.met += 1
+            if q.seg_i[k, 1] == ALIVE_HARD_K and st.met < HARD_K:
+                st.met += HARD_K
 
     def hover_meets(
         q: Template, k: int, q0: Any, u: Any, a: float, b: float, rho: float, st: Template
@@ -289,6 +300,8 @@ def query_funcs() -> QueryFuncs:
         if entry_f(st.here, st.g, q0, u, a, b, rho) < st.g + st.wait:
             q.mark[q.seg_i[k, 0]] = st.stamp
             st.met += 1
+            if q.seg_i[k, 1] == ALIVE_HARD_K and st.met < HARD_K:
+                st.met += HARD_K
 
     def enters(
         q: Template, k: int, q0: Any, u: Any, a: float, b: float, rho: float, st: Template

@@ -7,6 +7,12 @@ batch: a flight's segments go in once, when it is approved (or replanned), and o
 when it lands or is cancelled. Free slots are reused lowest first, so the table's size
 follows the traffic in the air, not the day's length. When every slot is taken the
 capacity doubles and the index is rebuilt once.
+
+Approved paths are *hard* rows of the index: a leg search never takes a move that meets
+one, so a search in dense traffic explores only the conflict-free states instead of
+going on, once those are spent, through every state that meets an approved flight for a
+path the batch would reject anyway. The batch's own new UAVs are soft for each other
+until they are approved, so that the repair can settle them together.
 """
 
 from __future__ import annotations
@@ -77,13 +83,16 @@ class LiveTraffic:
         self.t_init[slot] = t_init
 
     def put(self, slot: int, path: UavPath, indexed: bool = False) -> None:
-        """``path`` as slot ``slot``'s approved path, in the traffic (``indexed``: the
-        batch's planning put it in the index already)."""
+        """``path`` as slot ``slot``'s approved path, in the traffic as a hard row: no
+        later search meets it (``indexed``: the batch's planning put it in the index
+        already, soft)."""
         segments = path_segments(path, slot, self.voxel_size)
         self.paths[slot] = path
         self._segments[slot] = segments
-        if not indexed:
-            self.index.insert(slot, segments)
+        if indexed:
+            self.index.set_hard(slot)
+        else:
+            self.index.insert(slot, segments, hard=True)
 
     def clear(self, slot: int) -> None:
         """Slot ``slot``'s path out of the traffic (the slot stays taken)."""

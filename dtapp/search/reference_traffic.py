@@ -35,6 +35,7 @@ def soft_obstacles(index: TrafficIndex) -> SoftObstacles:
     store = SoftObstacles(radius=index.radius, safety_buffer=index.safety_buffer)
     store.uav, store.t0, store.t1 = segments.uav, segments.t0, segments.t1
     store.p0, store.p1 = segments.p0, segments.p1
+    store.hard = frozenset(index.hard_rows())
     return store
 
 
@@ -47,6 +48,8 @@ class ReferenceTraffic:
         if isinstance(soft, TrafficIndex):
             soft = soft_obstacles(soft)
         self.soft = soft if soft is not None and len(soft.uav) else None
+        self.hard: frozenset[int] = frozenset() if self.soft is None else self.soft.hard
+        """Rows no move may meet (see ``SoftObstacles.hard``)."""
         self.self_row = self_row
         self.radius = radius
         self.vs = vs

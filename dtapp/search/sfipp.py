@@ -74,6 +74,8 @@ class _Mirror:
     seen: _Store = field(default_factory=tuple)
     """The store's arrays (uav, t0, t1, p0, p1) at the last sync; its ``insert``/``remove``
     replace them, so the same objects mean the same contents."""
+    seen_hard: frozenset[int] | None = None
+    """The store's hard rows at the last sync (replaced likewise)."""
 
 
 _mirrors: dict[int, _Mirror] = {}
@@ -112,12 +114,26 @@ def traffic_index(soft: SoftObstacles) -> TrafficIndex:
         ):
             _sync(mirror.index, mirror.seen, store)
             mirror.seen = store
+            mirror.seen_hard = None
+        if mirror.seen_hard is not soft.hard:
+            _sync_hard(mirror.index, soft.hard)
+            mirror.seen_hard = soft.hard
         return mirror.index
+
+
+def _sync_hard(index: TrafficIndex, hard: frozenset[int]) -> None:
+    """Make exactly the rows of ``hard`` that ``index`` holds hard."""
+    want, have = hard & index.rows(), index.hard_rows()
+    for row in sorted(want - have):
+        index.set_hard(row, True)
+    for row in sorted(have - want):
+        index.set_hard(row, False)
 
 
 def _sync(index: TrafficIndex, old: _Store, new: _Store) -> None:
     """Re-insert into ``index`` the rows of ``new`` whose segments differ from ``old``'s
-    (count, order or any bit), and remove the rows ``new`` no longer has."""
+    (count, order or any bit), and remove the rows ``new`` no longer has (soft: the caller
+    syncs the hard rows after)."""
     if not old:
         old = (np.zeros(0, np.int32), *(np.zeros((0, *np.shape(a)[1:])) for a in new[1:]))
     (uo, *fo), (un, *fn) = _grouped(old), _grouped(new)

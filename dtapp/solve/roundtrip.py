@@ -43,6 +43,15 @@ class RoundtripResult:
     """A leg search hit ``SearchOptions.max_expansions``: nothing is proven (try a larger cap)."""
 
 
+def _into_traffic(out: LegResult, soft: SoftStore) -> bool:
+    """Whether the best outbound leg found meets traffic, or none was found although hard
+    rows (approved flights) are in the traffic: a path the search would have found through
+    them, were they soft, may be free in a later clear window of the hub."""
+    if out.found:
+        return out.conflicts > 0
+    return out.status != "budget" and bool(soft.hard_rows())
+
+
 def takeoff_candidates(scenario: Scenario, t_init: float) -> list[float]:
     """``t_init``, then every NFZ closing time after it, in order."""
     later = sorted({z.t_end for z in scenario.no_fly_zones if z.t_end > t_init})
@@ -111,10 +120,11 @@ def plan_roundtrip(
         if out is None:
             out = leg_planner(space, request, out_options, soft, row)
             expanded += out.expanded
-            if options.window_takeoff and soft is not None and out.found and out.conflicts:
+            if options.window_takeoff and soft is not None and _into_traffic(out, soft):
                 retry, spent = hub_takeoff(
-                    space, request, out, h_out, out_options, leg_planner, soft, row
-                )
+                    space, request, out if out.found else None, h_out, out_options, leg_planner,
+                    soft, row,
+                )  # fmt: skip
                 expanded += spent
                 out = retry or out
         legs += 1

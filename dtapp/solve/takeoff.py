@@ -84,7 +84,7 @@ HUB_TRIES = 6
 def hub_takeoff(
     space: SearchSpace,
     request: LegRequest,
-    best: LegResult,
+    best: LegResult | None,
     flight: float,
     options: SearchOptions,
     leg_planner: LegPlanner,
@@ -92,8 +92,9 @@ def hub_takeoff(
     row: int,
 ) -> tuple[LegResult | None, int]:
     """The outbound leg taken off in one of the hub's next clear windows, when the best path
-    found (``best``) meets another UAV before it can be clear of the hub; ``None`` when
-    not tried or none conflict-free; and the expansions.
+    found (``best``) meets another UAV before it can be clear of the hub, or none was found
+    (``None``: every path meets a hard row); ``None`` when not tried or none conflict-free;
+    and the expansions.
 
     The leg search offers a take-off at the first few instants nearby traffic leaves the hub
     within its traffic-wait horizon; at a saturated depot those can all be followed by
@@ -102,14 +103,18 @@ def hub_takeoff(
     no approach) that are long enough for the UAV to fly clear are tried instead, each
     under the window take-off's expansion cap."""
     vs = space.voxel_size
-    takeoff = float(best.times[0])
+    takeoff = request.depart if best is None else float(best.times[0])
     smallest = float(soft.radius.min()) if len(soft.radius) else 0.0
     largest = float(soft.radius.max()) if len(soft.radius) else 0.0
     clear = (request.radius + smallest + soft.safety_buffer) / request.speed
     away = (request.radius + largest + soft.safety_buffer) / request.speed
-    if not _meets_traffic_before(best, takeoff + away, soft, row, vs, request.radius):
+    if best is not None and not _meets_traffic_before(
+        best, takeoff + away, soft, row, vs, request.radius
+    ):
         return None, 0  # its conflicts are further on
     blocks = goal_blocks(soft, vs, replace(request, goal=request.start, goal_wait=0.0), row)
+    if not len(blocks):
+        return None, 0  # nobody is near the hub: its clear windows are all time
     capped = replace(options, max_expansions=min(options.max_expansions, WINDOW_EXPANSIONS))
     closes = np.append(blocks[1:, 0], math.inf)
     spent = tries = 0
