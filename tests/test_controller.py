@@ -85,6 +85,37 @@ def test_a_request_fits_only_after_an_approved_flight_passes() -> None:
     assert not [r for r in rows if r["event"] == "replanned"]  # a was not moved for b
 
 
+def test_approved_flights_are_hard_rows_of_the_traffic_and_new_ones_soft() -> None:
+    # an approved flight is an obstacle no later search meets; the batch's own new UAVs
+    # are soft for each other while it is planned (the repair settles their conflicts)
+    the_map = _map(shape=(12, 3, 1))
+    first = [
+        _request(0.5, "a", (0, 1, 0), (11, 1, 0)),
+        _request(10.5, "b", (11, 1, 0), (0, 1, 0), t_init=11.0),
+    ]
+    controller, rows = _run(the_map, first)
+    assert _one(rows, "a", "accepted") and _one(rows, "b", "accepted")
+    index = controller.traffic.index
+    approved = {op.slot for op in controller.live.values()}
+    assert index.rows() == approved and index.hard_rows() == approved
+    seen: list[tuple[int, set[int], set[int]]] = []
+    planner = controller.ctx.leg_planner
+
+    def spy(space: Any, request: Any, options: Any, soft: Any, row: int) -> Any:
+        seen.append((row, soft.rows(), soft.hard_rows()))
+        return planner(space, request, options, soft, row)
+
+    controller.ctx.leg_planner = spy
+    common = dict(t_init=31.0, wait=0.0, mission="outbound")
+    out = controller.submit(_request(30.5, "p", (0, 0, 0), (11, 0, 0), **common), 4)
+    out += controller.submit(_request(30.6, "q", (11, 0, 0), (0, 0, 0), **common), 5)
+    out += controller.finish()
+    assert sorted(d.event for d in out) == ["accepted", "accepted"]
+    assert seen and all(hard == approved for _, _, hard in seen)
+    assert any(rows_then - approved - {row} for row, rows_then, _ in seen)  # a soft peer
+    assert index.hard_rows() == {op.slot for op in controller.live.values()} > approved
+
+
 def test_two_requests_of_one_batch_are_repaired_against_each_other() -> None:
     # p and q swap ends of a corridor with a bay at x = 3, both from t = 15. p (the earlier
     # deadline, planned first) takes the straight line and arrives at 23; q then cannot

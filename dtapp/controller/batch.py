@@ -4,10 +4,9 @@ airspace's approved paths as hard obstacles; FORMATS.md, "Request streams", C2).
 The new UAVs take free slots of the live traffic (:mod:`dtapp.controller.traffic`), with
 their earliest take-off moved to ``max(t_init, d)`` for the decision time ``d``, and are
 planned by the configured solver's machinery over that table: DTAPP-IICR's prioritised
-initial plan and LNS repair, or PP's single pass. The approved paths are in the same
-traffic index, so the leg search sees them as it sees the batch's own UAVs, but they are
-never replanned: a repair picks only new UAVs, and a pair with an approved flight is
-settled only by moving the new one.
+initial plan and LNS repair, or PP's single pass. The approved paths are hard rows of the
+same traffic index (:mod:`dtapp.controller.traffic`): no leg search meets one, and a repair
+picks only new UAVs, whose pairs are among themselves.
 
 Order: by ``t_init`` when the batch's UAVs crowd their hubs, else earliest deadline first
 (:func:`~dtapp.solve.priority.priority_order`'s ``auto`` rule, ties in arrival order).
