@@ -182,3 +182,43 @@ def _assert_meets_no_hard_row(
     own = Segments(np.zeros(len(t0), np.int32), t0, t1, p0.astype(float), p1.astype(float))
     conflicts = ConflictIndex(hard, index.radius, index.safety_buffer, SEPARATION_TOL)
     assert len(conflicts.query(own, request.radius, exclude=-1).a) == 0
+
+
+def _pocket_case(hard: bool) -> tuple[RoundtripResult, Segments]:
+    # x delivers at the end of a corridor with a side pocket at (3, 1). Just after x's
+    # handover, y hovers in the pocket for 300 s, within separation of the corridor voxel
+    # (3, 0): x cannot fly back within the return search's 120 s of waiting. Taking off
+    # later, x waits before the pocket on its way out instead, and flies back once y is gone.
+    obstacles = np.ones((6, 2, 1), dtype=bool)
+    obstacles[:, 0, 0] = False
+    obstacles[3, 1, 0] = False
+    uavs = [
+        b.uav("x", hub=(0, 0, 0), delivery=(5, 0, 0), t_init=1.0, radius=0.6),
+        b.uav("y", hub=(3, 1, 0), delivery=(3, 0, 0), t_init=1.0, radius=0.6, mission="outbound"),
+    ]
+    data = b.scenario(uavs, shape=(6, 2, 1), obstacles={"voxels": np.argwhere(obstacles).tolist()})
+    s = parse_scenario(data)
+    pocket = np.array([[3.0, 1.0, 0.0]])
+    hover = Segments(np.array([1], np.int32), np.array([7.0]), np.array([307.0]), pocket, pocket)
+    index = TrafficIndex(s.fleet.radius, s.safety_buffer)
+    index.insert(1, hover, hard=hard)
+    return plan_roundtrip(s, search_space(s), 0, NONE, plan_leg_kernel, index), hover
+
+
+def test_a_return_blocked_by_a_hard_row_is_flown_after_a_later_take_off() -> None:
+    soft, _ = _pocket_case(hard=False)
+    assert soft.path is not None and soft.return_conflicts >= 1  # soft: back through y
+    result, hover = _pocket_case(hard=True)
+    path = result.path
+    assert path is not None and result.conflicts == 0
+    assert float(path.times[0]) >= 1.0 + 2 * 120.0  # two later take-offs tried
+    moving = np.flatnonzero(path.times[1:] > path.times[:-1])
+    own = Segments(
+        np.zeros(len(moving), np.int32),
+        path.times[:-1][moving],
+        path.times[1:][moving],
+        path.cells[:-1][moving].astype(float),
+        path.cells[1:][moving].astype(float),
+    )
+    clash = ConflictIndex(hover, np.array([0.6, 0.6]), 0.0, SEPARATION_TOL)
+    assert len(clash.query(own, 0.6, exclude=0).a) == 0

@@ -43,6 +43,24 @@ class RoundtripResult:
     """A leg search hit ``SearchOptions.max_expansions``: nothing is proven (try a larger cap)."""
 
 
+RETURN_RETRIES = 2
+"""Later take-offs tried when the return leg finds no way back through hard rows (see
+:func:`plan_roundtrip`)."""
+
+
+def _retry(
+    candidates: list[float], k: int, retries: set[float], takeoff: float, options: SearchOptions
+) -> bool:
+    """Queue a take-off ``max_traffic_wait`` after ``takeoff`` among the candidates still to
+    try (from ``k``), unless :data:`RETURN_RETRIES` are spent; whether one was queued."""
+    later = takeoff + options.max_traffic_wait
+    if len(retries) >= RETURN_RETRIES or later in candidates:
+        return False
+    retries.add(later)
+    candidates.insert(k + int(np.searchsorted(candidates[k:], later)), later)
+    return True
+
+
 def _into_traffic(out: LegResult, soft: SoftStore) -> bool:
     """Whether the best outbound leg found meets traffic, or none was found although hard
     rows (approved flights) are in the traffic: a path the search would have found through
@@ -69,7 +87,17 @@ def plan_roundtrip(
     """Plan UAV ``row``'s mission against ``soft`` (the other UAVs' paths, never its own).
 
     The path passes every rule of FORMATS.md for this UAV alone; conflicts with the soft
-    obstacles are minimised first, then the arrival time (per leg)."""
+    obstacles are minimised first, then the arrival time (per leg).
+
+    With hard rows in the traffic (a controller's approved flights), a return leg that finds
+    no way back is not the end: the outbound leg is planned again taking off
+    ``max_traffic_wait`` seconds after its last take-off (its delivery windows tried again
+    from there; a retried outbound leg that fails moves on likewise), up to
+    :data:`RETURN_RETRIES` times. A UAV that delivers next to a busy hub
+    may arrive in a clear window and then find every departure within the return search's
+    waits blocked by approved flights; arriving later, it meets other ones. Without hard
+    rows a return leg that fails has no path at all, conflicts allowed, and nothing is
+    retried."""
     fleet = scenario.fleet
     hub = _cell(fleet.hub[row])
     delivery = _cell(fleet.delivery[row])
@@ -90,7 +118,13 @@ def plan_roundtrip(
     radius = float(fleet.radius[row])
     expanded = legs = 0
     reason = "no take-off time was tried"
-    for t0 in takeoff_candidates(scenario, float(fleet.t_init[row])):
+    candidates = takeoff_candidates(scenario, float(fleet.t_init[row]))
+    retries: set[float] = set()
+    blocks = None
+    k = 0
+    while k < len(candidates):
+        t0 = candidates[k]
+        k += 1
         if t0 + h_out > deadline:
             reason = reason if legs else "no path can meet the deadline"
             break
@@ -109,9 +143,10 @@ def plan_roundtrip(
             goal_wait=0.0 if outbound else wait,
         )
         out = None
-        if options.window_takeoff and soft is not None and legs == 0:
+        if options.window_takeoff and soft is not None and (legs == 0 or t0 in retries):
             # the blocks are the same for every take-off: computed once for all the tries
-            blocks = goal_blocks(soft, vs, request, row)
+            if blocks is None:
+                blocks = goal_blocks(soft, vs, request, row)
             request = replace(request, goal_blocks=blocks)
             out, spent = window_takeoff(
                 space, request, blocks, h_out, out_options, leg_planner, soft, row
@@ -132,6 +167,8 @@ def plan_roundtrip(
             return RoundtripResult(None, _reason(out, "outbound"), expanded, legs, stopped=True)
         if not out.found:
             reason = _reason(out, "outbound")
+            if t0 in retries and _retry(candidates, k, retries, t0, options):
+                continue
             if out.status == "unreachable":
                 break
             continue
@@ -155,6 +192,9 @@ def plan_roundtrip(
                 path, "", expanded, legs, conflicts, return_conflicts=back.conflicts
             )
         reason = _reason(back, "return")
+        hard = soft is not None and bool(soft.hard_rows())
+        if hard and _retry(candidates, k, retries, float(out.times[0]), options):
+            continue
         if back.status == "unreachable":
             break
     return RoundtripResult(None, reason, expanded, legs)
