@@ -29,10 +29,12 @@ either way; :meth:`CompiledSearch.plan` picks one per call:
   of a move (the earliest departure, then the ground take-off candidates from ``exits``)
   counts the UAVs its transition meets with a fresh ``mark`` stamp, and the handover wait at
   the goal counts with the *same* stamp, so that the union is counted; a try that conflicts
-  is also pushed at its ``free_departure``. The stamps continue above the largest mark left
-  in the index (``mark.max()``), and the kernel clears the marks and restarts at 1 near the
-  i32 limit. A try is first tested against the deadline and for dominance at the node's own
-  conflict count, as the reference's ``needless``: most tries end there, uncounted. With
+  is also pushed at its ``free_departure``; a try that meets a hard row (its count reaches
+  :data:`~dtapp.kernels.traffic_queries.HARD`) is only pushed there. The stamps continue
+  above the largest mark left in the index (``mark.max()``), and the kernel clears the marks
+  and restarts at 1 near the i32 limit. A try is first tested against the deadline and for
+  dominance at the node's own conflict count, as the reference's ``needless``: most tries
+  end there, uncounted. With
   late entries on (``floats[F_LATE]``, the reach), a try into a voxel that near the goal
   that meets nobody or ended there is also pushed at ``free_departure(..., after=1)``, the
   reference's ``free_departure(..., late=True)``.
