@@ -34,9 +34,8 @@ the law where the paper's pseudo-code is loose:
   number of distinct other UAVs it comes closer to than ``r_i + r_j + safety_buffer``
   (exact closest approach, :mod:`dtapp.kernels.occupancy`); reaching the goal of an
   outbound leg adds those met during the handover wait. A hover is never split into
-  several transitions, so ``c`` does not depend on how waits are written as rows. A try that
-  meets a *hard* row (``SoftObstacles.hard``: the approved flights of a controller) is
-  dropped instead; its variant at the first free departure is still tried.
+  several transitions, so ``c`` does not depend on how waits are written as rows. A try
+  meeting a *hard* row (``SoftObstacles.hard``) is dropped; its free departure is still tried.
 - **Order**: OPEN pops the lowest ``(c, behind, f, at_f, rank, seq)`` (:func:`order_entry`) —
   fewest conflicts first, as in the paper, then ``behind``, then ``f = g + w h`` rounded
   down to a multiple of :data:`ORDER_QUANTUM` seconds, then ``at_f``, then ``rank = -g``
