@@ -119,7 +119,8 @@ def test_a_bad_line_exits_2_naming_it_and_writes_nothing(tmp_path: Path) -> None
 
 
 def test_an_interrupted_replay_keeps_what_it_decided(tmp_path: Path) -> None:
-    events = _day(tmp_path, "day.jsonl", "--requests", "400", "--hours", "1", "--seed", "5")
+    # long enough that it is still running 3 s after its first decision on a fast machine
+    events = _day(tmp_path, "day.jsonl", "--requests", "2000", "--hours", "1", "--seed", "5")
     out = tmp_path / "out"
     env = dict(os.environ, DTAPP_DISABLE_PLUGIN_AUTOLOAD="1")
     proc = subprocess.Popen(

@@ -77,7 +77,8 @@ def test_a_stream_through_the_server_decides_as_the_replay_in_process(
 
 def test_ctrl_c_writes_what_the_service_decided(tmp_path: Path) -> None:
     events = tmp_path / "day.jsonl"
-    events.write_text("".join(json.dumps(e) + "\n" for e in _stream(5, n=400)))
+    n = 2000  # far more than are decided before the interrupt, however fast the service
+    events.write_text("".join(json.dumps(e) + "\n" for e in _stream(5, n=n)))
     server = Server(tmp_path).start()
     try:
         out = tmp_path / "remote"
@@ -94,7 +95,7 @@ def test_ctrl_c_writes_what_the_service_decided(tmp_path: Path) -> None:
         assert proc.returncode == 130, err
         summary = json.loads((out / "summary.json").read_text())
         assert summary["interrupted"] is True
-        assert 5 <= summary["requests"] < 400
+        assert 5 <= summary["requests"] < n
         with server.client(AUTHORITY) as http:
             logged = http.get("/v1/events", params={"limit": 10_000}).json()["events"]
         rows = [json.loads(line) for line in (out / "decisions.jsonl").read_text().splitlines()]
