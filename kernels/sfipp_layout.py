@@ -7,7 +7,7 @@ the exempt voxels; ``floats`` the parameters and the move durations. This module
 their slots and the kernel's status codes.
 """
 
-MAX_LANDMARKS = 8
+MAX_LANDMARKS = 16
 """Landmark distance fields a search can use (see :mod:`dtapp.search.landmarks`)."""
 
 (

@@ -139,10 +139,11 @@ def move_funcs() -> MoveFuncs:
             f = (x * leg.ny + y) * leg.nz + z
             best = 0.0
             for li in range(leg.n_lm):
-                a_ = leg.lm[li, f]
                 b_ = leg.floats[F_LM + li]
-                if a_ >= 0.0 and b_ >= 0.0:
-                    best = ti.max(best, ti.abs(a_ - b_))
+                if b_ >= 0.0:  # an unused row is not read (one cache miss less per row)
+                    a_ = leg.lm[li, f]
+                    if a_ >= 0.0:
+                        best = ti.max(best, ti.abs(a_ - b_))
             dist = ti.max(dist, best - leg.floats[F_LM_MARGIN])
         return dist * leg.vs / leg.speed
 

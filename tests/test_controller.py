@@ -347,3 +347,16 @@ def test_the_spooled_archive_gives_back_what_it_kept() -> None:
     assert second.path is None and second.reason == "no path"
     assert float(first.uav.deadline[0]) == 50.0
     archive.close()
+
+
+def test_a_day_with_more_hubs_than_the_batch_planner_takes_still_gets_their_fields() -> None:
+    # nine depots: the batch planner's limit is seven, the controller's fifteen
+    hubs = [(x, y, 0) for x in (0, 5, 10) for y in (0, 5, 10)]
+    events = [
+        _request(0.0, f"u{k}", hub, (11 - hub[0], 11 - hub[1], 1), speed=2.0, deadline=80.0)
+        for k, hub in enumerate(hubs)
+    ]
+    controller, rows = _run(_map(shape=(12, 12, 2)), events)
+    assert sorted(r["event"] for r in rows) == ["accepted"] * len(hubs)
+    table = controller.ctx.options(np.array(hubs)).landmarks
+    assert table is not None and sorted(map(tuple, table.cells.tolist())) == sorted(hubs)

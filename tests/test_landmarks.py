@@ -12,6 +12,7 @@ from dtapp import parse_scenario
 from dtapp.check import validate
 from dtapp.config import PlanConfig
 from dtapp.kernels.distance_field import UNREACHABLE, FieldBuilder, distance_field
+from dtapp.kernels.sfipp import MAX_LANDMARKS
 from dtapp.plugins.pruning import directional, no_pruning
 from dtapp.search.landmarks import (
     distance_field_reference,
@@ -125,10 +126,15 @@ def test_bound_is_admissible_and_exact_towards_a_landmark() -> None:
 
 def test_too_many_hubs_give_no_table() -> None:
     free = np.ones((10, 10, 2), bool)
-    hubs = np.array([[x, 0, 0] for x in range(9)])
+    hubs = np.array([[x, y, 0] for y in (0, 9) for x in range(9)])
     assert hub_landmarks(free, hubs[:8], True) is None
     assert hub_landmarks(free, hubs[:7], True) is not None
     assert hub_landmarks(free, hubs[:0], True) is None
+    # a larger limit (the controller's) stops at what the kernel takes
+    wide = hub_landmarks(free, hubs[:15], True, limit=MAX_LANDMARKS - 1)
+    assert wide is not None and len(wide) == 15
+    assert hub_landmarks(free, hubs[:16], True, limit=MAX_LANDMARKS - 1) is None
+    assert hub_landmarks(free, hubs[:16], True, limit=99) is None
 
 
 def wall_scenario() -> object:

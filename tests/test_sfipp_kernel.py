@@ -134,10 +134,17 @@ def random_instance(seed: int) -> tuple[SearchSpace, list[tuple[LegRequest, Sear
 def landmark_table(space: SearchSpace, cells: list[Any], i: int) -> LandmarkTable | None:
     """For odd ``i``: landmarks at the first ``1 + i % 4`` of ``cells`` (the request's
     goal and start, a third voxel), with a goal row towards the goal from the second (when
-    given); else none."""
+    given); else none. For ``i % 4 == 3``, eleven more free voxels too: more rows than the
+    batch planner ever hands over (the controller's many hubs)."""
     if i % 2 == 0:
         return None
-    table = hub_landmarks(space.free, np.array(cells[: 1 + i % 4]), space.corner_cutting)
+    chosen = [tuple(int(c) for c in cell) for cell in cells[: 1 + i % 4]]
+    if i % 4 == 3:
+        free = np.argwhere(space.free)
+        chosen += [tuple(int(c) for c in v) for v in free[:: max(1, len(free) // 11)][:11]]
+    table = hub_landmarks(
+        space.free, np.array(chosen), space.corner_cutting, limit=ksfipp.MAX_LANDMARKS - 1
+    )
     assert table is not None
     return table.towards(cells[0], cells[1]) if len(cells) > 1 else table
 

@@ -10,6 +10,7 @@ from dataclasses import replace
 import numpy as np
 
 from dtapp.config import PlanConfig
+from dtapp.kernels.sfipp import MAX_LANDMARKS
 from dtapp.model import Fleet, NoFlyZone, Scenario
 from dtapp.plugin_manager import Parts, default_parts
 from dtapp.search.landmarks import LandmarkTable, hub_landmarks
@@ -39,6 +40,13 @@ class PlanningContext:
         self._space: SearchSpace | None = None
         self._hubs: set[tuple[int, int, int]] = set()
         self._landmarks: LandmarkTable | None = None
+
+    def release(self) -> None:
+        """Drop the landmark fields and the safe intervals (the next batch rebuilds them):
+        a replay that has decided its stream frees them before it assembles the airspace."""
+        self._landmarks = None
+        self._hubs = set()
+        self._space = None
 
     def add_zone(self, zone: NoFlyZone) -> None:
         self.zones = (*self.zones, zone)
@@ -75,5 +83,5 @@ class PlanningContext:
             self._hubs |= new
             cells = np.array(sorted(self._hubs), np.int64)
             corner = self.map.grid.corner_cutting
-            self._landmarks = hub_landmarks(~self._mask, cells, corner)
+            self._landmarks = hub_landmarks(~self._mask, cells, corner, limit=MAX_LANDMARKS - 1)
         return replace(self._options, landmarks=self._landmarks)

@@ -82,6 +82,7 @@ def replay(
             log.flush()
             os.fsync(log.fileno())
         decided_rss = _peak_rss_mb()
+        controller.ctx.release()
         scenario, solution = controller.airspace()
         write_text_atomic(folder / AIRSPACE_SCENARIO, jsontext.dumps(scenario_to_json(scenario)))
         save_solution(solution, folder / AIRSPACE_SOLUTION)

@@ -18,9 +18,11 @@ admissible and consistent bound. The leg search uses ``max(octile, landmark boun
 
 Decisions:
 
-- hub fields only when there are at most ``MAX_LANDMARKS - 1`` distinct hubs
-  (``landmarks="auto"``): a city has a few depots; the MCS instances have a hub per UAV,
-  over open terrain where the octile estimate is already close;
+- hub fields only when there are at most :data:`FEW_HUBS` distinct hubs (``landmarks="auto"``):
+  a city has a few depots; the MCS instances have a hub per UAV, over open terrain where the
+  octile estimate is already close. The controller, whose days reuse one map's depots for
+  hours, takes up to ``MAX_LANDMARKS - 1``: each field costs a Dijkstra once and 8 bytes a
+  voxel for the day, and on the 8-hub city day they halve the search work;
 - fields ignore NFZs and other UAVs (they only lengthen flights), so the hub fields are
   computed once per scenario and a goal row once per outbound leg planned;
 - every bound is lowered by a constant margin (``2^-40`` of the longest field distance) so
@@ -46,6 +48,8 @@ from dtapp.kernels.distance_field import MOVE_LENGTHS, UNREACHABLE, FieldBuilder
 from dtapp.kernels.sfipp import MAX_LANDMARKS
 from dtapp.search.pruning import OFFSETS
 
+FEW_HUBS = 7
+"""The batch planner's most distinct hubs with fields (:func:`hub_landmarks`' default)."""
 MARGIN = 2.0**-40
 """Relative safety margin of the bounds (see :attr:`LandmarkTable.margin`)."""
 GOAL_SLACK = 1.0
@@ -149,7 +153,7 @@ def hub_landmarks(
     hubs: NDArray[np.int64],
     corner_cutting: bool,
     *,
-    limit: int = MAX_LANDMARKS - 1,
+    limit: int = FEW_HUBS,
     goal_slack: float = GOAL_SLACK,
 ) -> LandmarkTable | None:
     """The distance fields of the distinct ``hubs`` (``(n, 3)``), or ``None`` when there are
