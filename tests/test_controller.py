@@ -360,3 +360,58 @@ def test_a_day_with_more_hubs_than_the_batch_planner_takes_still_gets_their_fiel
     assert sorted(r["event"] for r in rows) == ["accepted"] * len(hubs)
     table = controller.ctx.options(np.array(hubs)).landmarks
     assert table is not None and sorted(map(tuple, table.cells.tolist())) == sorted(hubs)
+
+
+def test_the_approved_segments_a_batch_index_leaves_out_meet_none_of_its_paths() -> None:
+    from dtapp.controller.traffic import LiveTraffic
+    from dtapp.kernels.conflicts import Segments, find_conflicts
+    from dtapp.model import UavPath
+    from dtapp.segments import boxes, fleet_segments
+
+    rng = np.random.default_rng(5)
+    one = parse_scenario(b.scenario([b.uav("x", (0, 0, 0), (1, 0, 0))], shape=(2, 1, 1)))
+    live = LiveTraffic(0.5, 1.0, capacity=64)
+
+    def walk(size: int, t_lo: float, t_hi: float) -> UavPath:
+        cells = np.cumsum(np.vstack([rng.integers(0, size, 3), rng.integers(-1, 2, (8, 3))]), 0)
+        times = rng.uniform(t_lo, t_hi) + np.cumsum(rng.uniform(0.5, 3.0, 9))
+        return UavPath("x", cells, times)
+
+    # approved flights all over a 16 m cube for a minute, new ones in a 10 m corner; and one
+    # new UAV hovering alone with an approved one 3 m off (separation 3.5 m): outside the
+    # hover's box, within its reach
+    approved = [walk(16, 0, 60) for _ in range(50)]
+    approved.append(UavPath("x", np.array([[30, 33, 30]] * 2), np.array([25.0, 30.0])))
+    new = [walk(10, 20, 40) for _ in range(10)]
+    new.append(UavPath("x", np.array([[30, 30, 30]] * 2), np.array([20.0, 40.0])))
+    for path in approved:
+        slot = live.take(one.fleet)
+        live.radius[slot] = rng.uniform(0.3, 1.5)
+        live.put(slot, path)
+    rows = list(range(64 - len(new), 64))
+    radius = live.radius.copy()
+    radius[rows] = rng.uniform(0.3, 1.5, len(rows))
+    radius[[50, 63]] = 1.5
+    planned = fleet_segments(new, rows, 1.0)
+
+    def planned_pairs(fixed: Segments) -> set[tuple[int, int, float]]:
+        both = Segments(
+            *(
+                np.concatenate([getattr(fixed, f), getattr(planned, f)])
+                for f in ("uav", "t0", "t1", "p0", "p1")
+            )
+        )
+        pairs = find_conflicts(both, radius, 0.5)
+        return {
+            (int(a), int(c), float(t))
+            for a, c, t in zip(pairs.a, pairs.b, pairs.time, strict=True)
+            if c in rows
+        }
+
+    whole = live.segments(after=0.0)
+    kept = live.segments(after=0.0, near=boxes(planned, 2 * 1.5 + 0.5 + 1e-6))
+    assert 0 < len(kept) < len(whole) // 2
+    pairs = planned_pairs(whole)
+    assert (50, 63) in {(a, c) for a, c, _ in pairs}
+    assert sum(a < 50 for a, _, _ in pairs) >= 3  # planned paths meet approved ones here
+    assert planned_pairs(kept) == pairs

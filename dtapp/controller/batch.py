@@ -34,7 +34,7 @@ from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, Segments
 from dtapp.model import Fleet, UavPath
 from dtapp.search.goal_windows import first_clear, goal_blocks
 from dtapp.search.legs import LegRequest, heuristic_time
-from dtapp.segments import fleet_segments
+from dtapp.segments import boxes, fleet_segments
 from dtapp.solve.bookkeeping import collision_graph
 from dtapp.solve.free_flights import FreeFlights
 from dtapp.solve.handover_clashes import handover_clashes
@@ -72,7 +72,6 @@ def plan_batch(ctx: PlanningContext, live: LiveTraffic, new: list[Fleet], d: flo
     of ``live``; the accepted ones keep their slots (their paths approved in ``live``), the
     others' slots are freed."""
     config = ctx.config
-    fixed_segments = live.segments(after=d)
     fixed_paths = dict(live.paths)
     slots = [live.take(uav, max(float(uav.t_init[0]), d)) for uav in new]
     fleet = live.fleet()
@@ -96,7 +95,7 @@ def plan_batch(ctx: PlanningContext, live: LiveTraffic, new: list[Fleet], d: flo
     _reject_clashes(ctx, run, slots, new)
     run.plan_in_order(Silent(), hard=config.solver == "pp")
     vs = scenario.grid.voxel_size
-    index = _index(run, fixed_segments, vs)
+    index = _index(run, live, d, vs)
     pairs = index.pairs()
     initial = len(pairs)
     iterations = 0
@@ -124,7 +123,7 @@ def plan_batch(ctx: PlanningContext, live: LiveTraffic, new: list[Fleet], d: flo
             chosen = _movable(picked, pairs, movable)
             pairs, accepted = repair(run, index, pairs, chosen, run.order)
             if accepted:
-                index = _index(run, fixed_segments, vs)
+                index = _index(run, live, d, vs)
     _settle(run, pairs, movable)
     result = BatchResult(
         slots=dict(enumerate(slots)),
@@ -157,10 +156,17 @@ def _order(fleet: Fleet, slots: list[int], priority: str) -> list[int]:
     return [slots[int(k)] for k in keys]
 
 
-def _index(run: Run, fixed: Segments, voxel_size: float) -> ConflictIndex:
-    """The conflict index of the approved segments and the batch's current paths."""
+def _index(run: Run, live: LiveTraffic, d: float, voxel_size: float) -> ConflictIndex:
+    """The conflict index of the batch's current paths and of the approved segments (after
+    ``d``) that come within any separation of one of them: a segment whose box is farther
+    from every new path's box, or flies at other times, can conflict with none of them.
+    Most of a busy day's approved traffic is left out, and the index's cost follows the
+    segments it holds."""
     rows = sorted(run.paths)
     planned = fleet_segments([run.paths[r] for r in rows], rows, voxel_size)
+    fleet = run.scenario.fleet
+    reach = 2.0 * float(fleet.radius.max(initial=0.0)) + run.scenario.safety_buffer
+    fixed = live.segments(after=d, near=boxes(planned, reach + SEPARATION_TOL))
     both = Segments(
         np.concatenate([fixed.uav, planned.uav]),
         np.concatenate([fixed.t0, planned.t0]),
@@ -168,7 +174,6 @@ def _index(run: Run, fixed: Segments, voxel_size: float) -> ConflictIndex:
         np.concatenate([fixed.p0, planned.p0]).reshape(-1, 3),
         np.concatenate([fixed.p1, planned.p1]).reshape(-1, 3),
     )
-    fleet = run.scenario.fleet
     return ConflictIndex(both, fleet.radius, run.scenario.safety_buffer, SEPARATION_TOL)
 
 

@@ -20,11 +20,12 @@ from __future__ import annotations
 import heapq
 
 import numpy as np
+from numpy.typing import NDArray
 
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.traffic import TrafficIndex
 from dtapp.model import Fleet, UavPath
-from dtapp.segments import path_segments
+from dtapp.segments import boxes, meets_boxes, path_segments
 
 INITIAL_CAPACITY = 512
 COLUMNS = (
@@ -64,6 +65,8 @@ class LiveTraffic:
         self.deadline = np.full(capacity, np.nan)
         self.endurance = np.full(capacity, np.nan)
         self.outbound = np.zeros(capacity, np.bool_)
+        self._box = np.full((capacity, 8), np.nan)
+        """Each slot's path as one space-time box (:func:`~dtapp.segments.boxes`; NaN: none)."""
         self.index = TrafficIndex(self.radius, self.safety_buffer)
         self._free = list(range(capacity))
 
@@ -89,6 +92,7 @@ class LiveTraffic:
         segments = path_segments(path, slot, self.voxel_size)
         self.paths[slot] = path
         self._segments[slot] = segments
+        self._box[slot] = boxes(segments)[0] if len(segments) else np.nan
         if indexed:
             self.index.set_hard(slot)
         else:
@@ -98,6 +102,7 @@ class LiveTraffic:
         """Slot ``slot``'s path out of the traffic (the slot stays taken)."""
         self.paths.pop(slot, None)
         self._segments.pop(slot, None)
+        self._box[slot] = np.nan
         self.index.remove(slot)
 
     def free(self, slot: int) -> None:
@@ -122,9 +127,16 @@ class LiveTraffic:
             outbound=self.outbound,
         )
 
-    def segments(self, after: float) -> Segments:
-        """Every path's segments that end after ``after``, labelled with their slots."""
-        parts = [self._segments[s] for s in sorted(self._segments) if len(self._segments[s])]
+    def segments(self, after: float, near: NDArray[np.float64] | None = None) -> Segments:
+        """Every path's segments that end after ``after``, labelled with their slots; with
+        ``near`` (boxes as :func:`~dtapp.segments.boxes` gives), only the segments whose
+        box overlaps one of them (the paths' own boxes are tested first)."""
+        slots = sorted(self._segments)
+        if near is not None:
+            box = self._box
+            hit = meets_boxes(box[:, 0:3], box[:, 3:6], box[:, 6], box[:, 7], near)
+            slots = [s for s in slots if hit[s]]
+        parts = [self._segments[s] for s in slots if len(self._segments[s])]
         if not parts:
             return Segments.empty()
         uav = np.concatenate([p.uav for p in parts])
@@ -133,6 +145,8 @@ class LiveTraffic:
         p0 = np.concatenate([p.p0 for p in parts])
         p1 = np.concatenate([p.p1 for p in parts])
         keep = t1 > after
+        if near is not None:
+            keep &= meets_boxes(np.minimum(p0, p1), np.maximum(p0, p1), t0, t1, near)
         return Segments(uav[keep], t0[keep], t1[keep], p0[keep], p1[keep])
 
     def _grow(self) -> None:
