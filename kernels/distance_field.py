@@ -59,10 +59,12 @@ def _kernel() -> Any:
         heap_v: I32_1,
         pos: I32_1,
         seen: I32_1,
+        order: I32_1,
     ) -> None:
-        # dims: nx, ny, nz, source, stamp. A voxel's dist/pos are this run's only where
-        # seen == stamp (no clearing between runs). Order: key = dist + guide, then voxel.
-        # limits: [bound] in, [smallest key left open] out.
+        # dims: nx, ny, nz, source, stamp in, [settled count] out. A voxel's dist/pos are
+        # this run's only where seen == stamp (no clearing between runs). Order: key =
+        # dist + guide, then voxel. limits: [bound] in, [smallest key left open] out.
+        # order: the settled voxels, in the order they were settled.
         ti.loop_config(serialize=True)
         for _ in range(1):
             nx = ti.cast(dims[0], ti.i32)
@@ -78,10 +80,13 @@ def _kernel() -> Any:
             heap_v[0] = src
             pos[src] = 0
             size = 1
+            n_settled = 0
             while size > 0 and heap_k[0] <= bound:
                 v = heap_v[0]
                 d = dist[v]
                 pos[v] = _SETTLED
+                order[n_settled] = v
+                n_settled += 1
                 size -= 1
                 if size > 0:  # sift the last entry down from the root
                     lk = heap_k[size]
@@ -130,6 +135,7 @@ def _kernel() -> Any:
             limits[1] = ti.math.inf
             if size > 0:
                 limits[1] = heap_k[0]
+            dims[5] = n_settled
 
     def fill(
         guide: F64_1, dist: F64_1, pos: I32_1, seen: I32_1, dims: I64_1, limits: F64_1, out: F64_1
@@ -150,7 +156,7 @@ def _kernel() -> Any:
 
 
 class FieldBuilder:
-    """Distance fields over one grid: reusable scratch (28 bytes per voxel), no clearing.
+    """Distance fields over one grid: reusable scratch (32 bytes per voxel), no clearing.
 
     :meth:`full` is Dijkstra from a source to every voxel. :meth:`towards` is the exact
     field of a goal only near the optimal flights to it from a landmark whose full field is
@@ -172,6 +178,7 @@ class FieldBuilder:
         self._heap_v = np.zeros(n, np.int32)
         self._pos = np.zeros(n, np.int32)
         self._seen = np.zeros(n, np.int32)
+        self._order = np.zeros(n, np.int32)
         self._stamp = 0
 
     def _flat(self, source: tuple[int, int, int]) -> int:
@@ -181,21 +188,29 @@ class FieldBuilder:
             raise ValueError(f"source {source} is not a free voxel of the grid {self.shape}")
         return (x * ny + y) * nz + z
 
-    def _run(
-        self, source: int, guide: NDArray[np.float64], bound: float, out: NDArray[np.float64]
-    ) -> None:
+    def _settle(
+        self, source: int, guide: NDArray[np.float64], bound: float
+    ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Run the search; its dims (settled count last) and limits (open key last)."""
         self._stamp += 1
         if self._stamp >= 2**31 - 1:
             self._seen.fill(0)
             self._stamp = 1
         nx, ny, nz = self.shape
-        dims = np.array([nx, ny, nz, source, self._stamp], np.int64)
+        dims = np.array([nx, ny, nz, source, self._stamp, 0], np.int64)
         limits = np.array([bound, 0.0], np.float64)
-        astar, fill = _kernel()
+        astar, _ = _kernel()
         astar(
             self._free, self._need, dims, MOVE_LENGTHS, guide, limits, self._dist,
-            self._heap_k, self._heap_v, self._pos, self._seen,
+            self._heap_k, self._heap_v, self._pos, self._seen, self._order,
         )  # fmt: skip
+        return dims, limits
+
+    def _run(
+        self, source: int, guide: NDArray[np.float64], bound: float, out: NDArray[np.float64]
+    ) -> None:
+        dims, limits = self._settle(source, guide, bound)
+        _, fill = _kernel()
         fill(guide, self._dist, self._pos, self._seen, dims, limits, out)
 
     def full(self, source: tuple[int, int, int]) -> NDArray[np.float64]:
@@ -227,6 +242,21 @@ class FieldBuilder:
             raise ValueError("out must be a C-contiguous row of one value per voxel")
         self._run(source, np.ascontiguousarray(guide), float(guide[source]) + slack, out)
         return out
+
+    def settled_towards(
+        self, goal: tuple[int, int, int], guide: NDArray[np.float64], slack: float
+    ) -> tuple[NDArray[np.int64], NDArray[np.float64], float]:
+        """:meth:`towards` without writing a row: the voxels it makes exact (flat), their
+        distances, and ``k``. Every other voxel's value in :meth:`towards` is
+        ``max(0, k - guide)`` where ``guide >= 0`` and ``k`` is finite, else ``-1``: a caller
+        can derive it where it is needed instead of writing every voxel."""
+        source = self._flat(goal)
+        if guide[source] < 0:
+            raise ValueError(f"goal {goal} is not reachable from the guiding landmark")
+        guide = np.ascontiguousarray(guide)
+        dims, limits = self._settle(source, guide, float(guide[source]) + slack)
+        cells = self._order[: int(dims[5])].astype(np.int64)
+        return cells, self._dist[cells], float(limits[1])
 
 
 def distance_field(

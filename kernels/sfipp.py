@@ -299,6 +299,7 @@ class CompiledSearch:
         landmarks: NDArray[np.float64] | None = None,
         goal_landmarks: NDArray[np.float64] | None = None,
         landmark_margin: float = 0.0,
+        landmark_lazy: tuple[int, float] = (-1, math.inf),
         goal_blocks: NDArray[np.float64] | None = None,
         presence: list[tuple[int, float, float]] | None = None,
         moves: list[tuple[int, int, float, float]] | None = None,
@@ -328,6 +329,10 @@ class CompiledSearch:
             ``max(heuristic, max_l |D_l(v) - goal_landmarks[l]| - landmark_margin)`` over the
             ``l`` where both are ``>= 0``.
         :param goal_landmarks: ``(L,)`` the fields' values at ``goal`` (``-1``: unused).
+        :param landmark_lazy: ``(row, k)``: a value ``LAZY`` in ``landmarks`` stands for
+            ``max(0, k - landmarks[row])`` (``-1`` where that row is ``< 0``, ``k`` infinite
+            or ``row`` is ``-1``): a goal row written only where it is exact
+            (:meth:`dtapp.kernels.distance_field.FieldBuilder.settled_towards`).
         :param goal_blocks: ``(m, 2)`` sorted disjoint open intervals of arrival times at
             which no conflict-free arrival is possible (:mod:`dtapp.search.goal_windows`); states
             without conflicts are ordered no earlier than the first instant outside them.
@@ -389,6 +394,7 @@ class CompiledSearch:
             ints[layout.I_NLM] = n_lm
             floats[layout.F_LM : layout.F_LM + n_lm] = goal_d
             floats[layout.F_LM_MARGIN] = landmark_margin
+        floats[layout.F_LAZY_ROW], floats[layout.F_LAZY_K] = landmark_lazy
         busy = traffic is not None and traffic.n_seg > traffic.n_dead
         if busy:
             assert traffic is not None

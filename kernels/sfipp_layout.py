@@ -37,7 +37,14 @@ F_LATE = 18  # late entries into voxels this near the goal (metres; 0: none)
 F_DUR = 24  # 26 move durations
 F_LM_MARGIN = F_DUR + 26  # taken off the landmark bound
 F_LM = F_LM_MARGIN + 1  # the goal's distance from each landmark (dtapp.search.landmarks)
-F_LEN = F_LM + MAX_LANDMARKS
+F_LAZY_ROW = F_LM + MAX_LANDMARKS  # the row that derives LAZY values (-1: none)
+F_LAZY_K = F_LAZY_ROW + 1  # and its k (kernels.distance_field.FieldBuilder.settled_towards)
+F_LEN = F_LAZY_K + 1
+
+LAZY = -3.0
+"""A landmark row's value left to derive (a goal row written only where it is exact,
+:meth:`dtapp.kernels.distance_field.FieldBuilder.settled_towards`): its readers compute
+``max(0, k - guide)`` there from the row ``F_LAZY_ROW`` and ``k`` ``F_LAZY_K`` name."""
 
 POLICY_FALLBACK, POLICY_DEFER, POLICY_PARTIAL = 0, 1, 2
 """Algorithm 2's policies for the pruned neighbours (see :mod:`dtapp.search.sfipp_reference`)."""

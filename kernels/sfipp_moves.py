@@ -20,7 +20,21 @@ from numpy.typing import NDArray
 
 from dtapp.kernels.grid import free_block_func
 from dtapp.kernels.runtime import Template, compile_kernel, taichi
-from dtapp.kernels.sfipp_layout import F_DUR, F_LM, F_LM_MARGIN, I_KEEP, I_NEED, POLICY_PARTIAL
+from dtapp.kernels.sfipp_layout import (
+    F_DUR,
+    F_LAZY_K,
+    F_LAZY_ROW,
+    F_LM,
+    F_LM_MARGIN,
+    I_KEEP,
+    I_NEED,
+    LAZY,
+    POLICY_PARTIAL,
+)
+
+# Kernels freeze globals as constants; these are read inside Taichi functions.
+LAZY_K = LAZY
+UNREACHABLE_K = -1.0
 
 OFFSETS: NDArray[np.int64] = np.array(
     [d for d in itertools.product((-1, 0, 1), repeat=3) if d != (0, 0, 0)], dtype=np.int64
@@ -123,6 +137,19 @@ def move_funcs() -> MoveFuncs:
             relax = valid
         return ti.Vector([relax, valid, promising], dt=ti.i32)
 
+    def lazy_value(leg: Template, f: int) -> Any:
+        # a goal row's derived value (kernels.distance_field.LAZY)
+        g = ti.cast(leg.floats[F_LAZY_ROW], ti.i32)
+        k = leg.floats[F_LAZY_K]
+        value = UNREACHABLE_K
+        if g >= 0:
+            guide = leg.lm[g, f]
+            if guide >= 0.0 and k < ti.math.inf:
+                value = ti.max(k - guide, 0.0)
+        return value
+
+    lazy_value_f = compile_kernel(lazy_value, "func")
+
     def heuristic(leg: Template, x: int, y: int, z: int) -> Any:
         a = ti.abs(x - leg.gx)
         b = ti.abs(y - leg.gy)
@@ -142,6 +169,8 @@ def move_funcs() -> MoveFuncs:
                 b_ = leg.floats[F_LM + li]
                 if b_ >= 0.0:  # an unused row is not read (one cache miss less per row)
                     a_ = leg.lm[li, f]
+                    if a_ == LAZY_K:
+                        a_ = lazy_value_f(leg, f)
                     if a_ >= 0.0:
                         best = ti.max(best, ti.abs(a_ - b_))
             dist = ti.max(dist, best - leg.floats[F_LM_MARGIN])

@@ -13,6 +13,7 @@ from dtapp.check import validate
 from dtapp.config import PlanConfig
 from dtapp.kernels.distance_field import UNREACHABLE, FieldBuilder, distance_field
 from dtapp.kernels.sfipp import MAX_LANDMARKS
+from dtapp.kernels.sfipp_layout import LAZY
 from dtapp.plugins.pruning import directional, no_pruning
 from dtapp.search.landmarks import (
     distance_field_reference,
@@ -122,6 +123,32 @@ def test_bound_is_admissible_and_exact_towards_a_landmark() -> None:
     for v in cells[:60]:
         exact = truth[table.flat(v)]
         assert table.bound(v, table.goal_distances(hub, goal)) <= exact
+
+
+def test_the_goal_row_written_where_exact_reads_as_the_whole_row() -> None:
+    # goal after goal, the row holds the exact values and LAZY elsewhere; read through the
+    # table (as the search's heuristic reads it) it equals the row written voxel by voxel
+    free = random_free(4, (14, 12, 5))
+    cells = np.argwhere(free)
+    rng = np.random.default_rng(3)
+    hubs = cells[rng.choice(len(cells), 2, replace=False)]
+    table = hub_landmarks(free, hubs, True)
+    assert table is not None
+    fresh = FieldBuilder(free, True)
+    lazy_seen = 0
+    for goal in cells[rng.choice(len(cells), 12, replace=False)]:
+        hub = hubs[int(rng.integers(2))]
+        target = tuple(int(v) for v in goal)
+        if table.distance[table.row_of(hub), table.flat(target)] < 0:
+            continue
+        table.towards(target, hub)
+        whole = fresh.towards(target, table.distance[table.row_of(hub)], table.goal_slack)
+        only_row = np.full(len(table) + 1, UNREACHABLE)
+        only_row[-1] = 0.0
+        read = np.array([table.bound(v, only_row) + table.margin for v in cells])
+        np.testing.assert_array_equal(read, np.maximum(whole[[table.flat(v) for v in cells]], 0))
+        lazy_seen += int(np.count_nonzero(table.distance[-1] == LAZY))
+    assert lazy_seen > 0
 
 
 def test_too_many_hubs_give_no_table() -> None:

@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 
 from dtapp.kernels.distance_field import MOVE_LENGTHS, UNREACHABLE, FieldBuilder
 from dtapp.kernels.sfipp import MAX_LANDMARKS
+from dtapp.kernels.sfipp_layout import LAZY
 from dtapp.search.pruning import OFFSETS
 
 FEW_HUBS = 7
@@ -65,7 +66,10 @@ class LandmarkTable:
 
     Rows ``0 .. L-1`` are the landmarks' exact fields. Row ``L`` holds, after
     :meth:`towards`, a lower bound of the distance to one goal (exact near the flights
-    between it and a landmark); it serves only searches to that goal.
+    between it and a landmark); it serves only searches to that goal. It is written only
+    where it is exact: elsewhere it holds ``LAZY``, and its readers derive the bound there
+    from the guiding landmark's row (:attr:`lazy`), so that a goal costs its A* alone, not
+    a pass over every voxel of the grid.
     """
 
     cells: NDArray[np.int64]
@@ -83,6 +87,8 @@ class LandmarkTable:
     """:meth:`towards` makes the goal row exact within this many voxel edges of the
     shortest flights."""
     _goal: list[tuple[int, int, int] | None] = field(default_factory=lambda: [None])
+    _lazy: list[tuple[int, float]] = field(default_factory=lambda: [(-1, math.inf)])
+    _written: list[NDArray[np.int64]] = field(default_factory=lambda: [np.zeros(0, np.int64)])
 
     def __len__(self) -> int:
         return int(self.cells.shape[0])
@@ -91,6 +97,12 @@ class LandmarkTable:
     def goal(self) -> tuple[int, int, int] | None:
         """The goal whose bound row ``L`` holds now (``None``: none yet)."""
         return self._goal[0]
+
+    @property
+    def lazy(self) -> tuple[int, float]:
+        """``(row, k)``: a ``LAZY`` value of the goal row stands for ``max(0, k -
+        distance[row])`` (``-1`` where that is ``< 0`` or ``k`` is infinite)."""
+        return self._lazy[0]
 
     def flat(self, cell: Iterable[int]) -> int:
         x, y, z = (int(c) for c in cell)
@@ -119,7 +131,11 @@ class LandmarkTable:
         if guide[self.flat(target)] < 0:
             return self
         self._goal[0] = None
-        self.builder.towards(target, guide, self.goal_slack, out=self.distance[len(self)])
+        cells, exact, k = self.builder.settled_towards(target, guide, self.goal_slack)
+        goal_row = self.distance[len(self)]
+        goal_row[self._written[0]] = LAZY
+        goal_row[cells] = exact
+        self._written[0], self._lazy[0] = cells, (row, k)
         self._goal[0] = target
         return self
 
@@ -140,9 +156,14 @@ class LandmarkTable:
     def bound(self, cell: Iterable[int], goal_distances: NDArray[np.float64]) -> float:
         """Lower bound in voxel edges of the flight from ``cell`` to the goal whose
         :meth:`goal_distances` are given (at most 0 without a usable row)."""
-        here = self.distance[:, self.flat(cell)]
+        f = self.flat(cell)
+        here = self.distance[:, f]
         best = 0.0
         for a, b in zip(here.tolist(), goal_distances.tolist(), strict=True):
+            if a == LAZY:
+                row, k = self.lazy
+                guide = float(self.distance[row, f]) if row >= 0 else UNREACHABLE
+                a = max(k - guide, 0.0) if guide >= 0.0 and k < math.inf else UNREACHABLE
             if a >= 0.0 and b >= 0.0:
                 best = max(best, abs(a - b))
         return best - self.margin
@@ -164,6 +185,7 @@ def hub_landmarks(
     shape = (int(free.shape[0]), int(free.shape[1]), int(free.shape[2]))
     builder = FieldBuilder(free, corner_cutting)
     distance = np.full((len(cells) + 1, free.size), UNREACHABLE)
+    distance[len(cells)] = LAZY  # the goal row (nothing reads it before its first goal)
     for row, cell in enumerate(cells.tolist()):
         distance[row] = builder.full(tuple(cell))
     return LandmarkTable(

@@ -20,6 +20,7 @@ Soft obstacles (the other UAVs' paths) come as either store:
 
 from __future__ import annotations
 
+import math
 import threading
 import weakref
 from dataclasses import dataclass, field
@@ -224,6 +225,7 @@ def plan_leg_kernel(
         landmarks=None if table is None else table.distance,
         goal_landmarks=None if table is None else table.goal_distances(request.start, request.goal),
         landmark_margin=0.0 if table is None else table.margin,
+        landmark_lazy=(-1, math.inf) if table is None else table.lazy,
         goal_blocks=blocks,
         presence=None if cons is None else cons.presence_rows(space.shape),
         moves=None if cons is None else cons.move_rows(space.shape),
