@@ -151,6 +151,28 @@ def test_the_goal_row_written_where_exact_reads_as_the_whole_row() -> None:
     assert lazy_seen > 0
 
 
+def test_a_known_table_lends_its_fields_to_the_next() -> None:
+    free = random_free(6)
+    cells = np.argwhere(free)
+    hubs = cells[[3, 40, 90]]
+    first = hub_landmarks(free, hubs[:2], True)
+    assert first is not None
+    computed: list[tuple[int, int, int]] = []
+    full = first.builder.full
+
+    def counting(source: tuple[int, int, int]) -> np.ndarray:
+        computed.append(source)
+        return full(source)
+
+    first.builder.full = counting  # type: ignore[method-assign]
+    second = hub_landmarks(free, hubs, True, known=first)
+    assert second is not None and computed == [tuple(int(v) for v in hubs[2])]
+    fresh = hub_landmarks(free, hubs, True)
+    assert fresh is not None
+    np.testing.assert_array_equal(second.cells, fresh.cells)
+    np.testing.assert_array_equal(second.distance, fresh.distance)
+
+
 def test_too_many_hubs_give_no_table() -> None:
     free = np.ones((10, 10, 2), bool)
     hubs = np.array([[x, y, 0] for y in (0, 9) for x in range(9)])

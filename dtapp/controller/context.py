@@ -83,5 +83,7 @@ class PlanningContext:
             self._hubs |= new
             cells = np.array(sorted(self._hubs), np.int64)
             corner = self.map.grid.corner_cutting
-            self._landmarks = hub_landmarks(~self._mask, cells, corner, limit=MAX_LANDMARKS - 1)
+            self._landmarks = hub_landmarks(
+                ~self._mask, cells, corner, limit=MAX_LANDMARKS - 1, known=self._landmarks
+            )
         return replace(self._options, landmarks=self._landmarks)

@@ -176,18 +176,23 @@ def hub_landmarks(
     *,
     limit: int = FEW_HUBS,
     goal_slack: float = GOAL_SLACK,
+    known: LandmarkTable | None = None,
 ) -> LandmarkTable | None:
     """The distance fields of the distinct ``hubs`` (``(n, 3)``), or ``None`` when there are
-    more than ``limit`` of them (or none)."""
+    more than ``limit`` of them (or none). The fields of a ``known`` table over the same
+    grid are taken from it, not computed again (a controller whose hubs appear one by one)."""
     cells = np.unique(np.asarray(hubs, np.int64).reshape(-1, 3), axis=0)
     if not 0 < len(cells) <= min(limit, MAX_LANDMARKS - 1):
         return None
     shape = (int(free.shape[0]), int(free.shape[1]), int(free.shape[2]))
-    builder = FieldBuilder(free, corner_cutting)
+    builder = FieldBuilder(free, corner_cutting) if known is None else known.builder
     distance = np.full((len(cells) + 1, free.size), UNREACHABLE)
     distance[len(cells)] = LAZY  # the goal row (nothing reads it before its first goal)
     for row, cell in enumerate(cells.tolist()):
-        distance[row] = builder.full(tuple(cell))
+        old = -1 if known is None else known.row_of(cell)
+        distance[row] = (
+            known.distance[old] if known is not None and old >= 0 else builder.full(tuple(cell))
+        )
     return LandmarkTable(
         cells=cells,
         distance=distance,
