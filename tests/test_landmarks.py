@@ -173,6 +173,32 @@ def test_a_known_table_lends_its_fields_to_the_next() -> None:
     np.testing.assert_array_equal(second.distance, fresh.distance)
 
 
+def test_exact_only_hands_a_search_to_a_hub_that_hubs_field_alone() -> None:
+    free = random_free(7)
+    cells = np.argwhere(free)
+    hubs = cells[[5, 50, 100]]
+    plain = hub_landmarks(free, hubs, True)
+    exact = hub_landmarks(free, hubs, True, exact_only=True)
+    assert plain is not None and exact is not None
+    start, other = cells[20], cells[30]
+    for hub in hubs:
+        row = exact.row_of(hub)
+        values = exact.goal_distances(start, hub)
+        assert values[row] == 0.0 and np.count_nonzero(values >= 0) == 1
+        assert np.count_nonzero(plain.goal_distances(start, hub) >= 0) > 1
+        for v in cells[:40]:  # the bound is still the exact field
+            assert exact.bound(v, values) == pytest.approx(
+                plain.bound(v, plain.goal_distances(start, hub))
+            )
+    # towards a voxel that is no landmark, from anywhere, nothing changes
+    np.testing.assert_array_equal(
+        exact.goal_distances(start, other), plain.goal_distances(start, other)
+    )
+    np.testing.assert_array_equal(
+        exact.goal_distances(hubs[0], other), plain.goal_distances(hubs[0], other)
+    )
+
+
 def test_too_many_hubs_give_no_table() -> None:
     free = np.ones((10, 10, 2), bool)
     hubs = np.array([[x, y, 0] for y in (0, 9) for x in range(9)])

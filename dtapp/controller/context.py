@@ -84,6 +84,11 @@ class PlanningContext:
             cells = np.array(sorted(self._hubs), np.int64)
             corner = self.map.grid.corner_cutting
             self._landmarks = hub_landmarks(
-                ~self._mask, cells, corner, limit=MAX_LANDMARKS - 1, known=self._landmarks
+                ~self._mask,
+                cells,
+                corner,
+                limit=MAX_LANDMARKS - 1,
+                known=self._landmarks,
+                exact_only=True,
             )
         return replace(self._options, landmarks=self._landmarks)

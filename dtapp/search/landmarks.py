@@ -86,6 +86,11 @@ class LandmarkTable:
     goal_slack: float = GOAL_SLACK
     """:meth:`towards` makes the goal row exact within this many voxel edges of the
     shortest flights."""
+    exact_only: bool = False
+    """Hand a search towards a landmark that landmark's own field alone: it is exact, so
+    every other row can only tie it (or pass it by a rounding), and each bound the search
+    computes reads one row instead of every landmark's. Off for the batch planner, whose
+    plans stay bit for bit as they were."""
     _goal: list[tuple[int, int, int] | None] = field(default_factory=lambda: [None])
     _lazy: list[tuple[int, float]] = field(default_factory=lambda: [(-1, math.inf)])
     _written: list[NDArray[np.int64]] = field(default_factory=lambda: [np.zeros(0, np.int64)])
@@ -151,6 +156,10 @@ class LandmarkTable:
         row = self.row_of(start_cell)
         if row >= 0:
             values[row] = UNREACHABLE
+        own = self.row_of(goal_cell)
+        if self.exact_only and own >= 0 and own != row:
+            values[:] = UNREACHABLE
+            values[own] = 0.0
         return values
 
     def bound(self, cell: Iterable[int], goal_distances: NDArray[np.float64]) -> float:
@@ -177,6 +186,7 @@ def hub_landmarks(
     limit: int = FEW_HUBS,
     goal_slack: float = GOAL_SLACK,
     known: LandmarkTable | None = None,
+    exact_only: bool = False,
 ) -> LandmarkTable | None:
     """The distance fields of the distinct ``hubs`` (``(n, 3)``), or ``None`` when there are
     more than ``limit`` of them (or none). The fields of a ``known`` table over the same
@@ -200,6 +210,7 @@ def hub_landmarks(
         margin=float(distance.max(initial=0.0)) * MARGIN,
         builder=builder,
         goal_slack=goal_slack,
+        exact_only=exact_only,
     )
 
 
