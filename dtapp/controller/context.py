@@ -18,12 +18,6 @@ from dtapp.search.legs import SearchOptions, SearchSpace
 from dtapp.search.planner import LegPlanner, search_space
 from dtapp.solve.run import search_options
 
-GOAL_SLACK = 0.5
-"""Voxel edges of detour within which the controller's goal rows are exact (the batch
-planner's: :data:`dtapp.search.landmarks.GOAL_SLACK`). One goal row per outbound leg: on
-the 8-hub city day's map the A* behind it settles a median 4,155 voxels instead of 7,257
-(8 ms instead of 12), and city-500's searches expand the same states either way."""
-
 
 class PlanningContext:
     """The static side of the controller's planning (see the module docstring)."""
@@ -96,6 +90,5 @@ class PlanningContext:
                 limit=MAX_LANDMARKS - 1,
                 known=self._landmarks,
                 exact_only=True,
-                goal_slack=GOAL_SLACK,
             )
         return replace(self._options, landmarks=self._landmarks)
