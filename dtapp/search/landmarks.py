@@ -13,8 +13,9 @@ admissible and consistent bound. The leg search uses ``max(octile, landmark boun
   direction. Before it, :meth:`LandmarkTable.towards` runs an A* from the delivery guided by
   the hub's exact field (a static search, far cheaper per voxel than the leg search) over
   the voxels within a small detour of the shortest flights between the two, and stores their
-  exact distance to the delivery; every other voxel gets the bound that A* proves. That row
-  then guides the outbound leg as sharply as the hub's field guides the return.
+  exact distance to the delivery; every other voxel gets the bound that A* proves, derived
+  where it is read (``LAZY``), not written. That row then guides the outbound leg as
+  sharply as the hub's field guides the return.
 
 Decisions:
 
@@ -29,7 +30,8 @@ Decisions:
   that float rounding in the search's summed move durations can never make it exceed the
   true remaining time; a constant, not a factor, keeps equal estimates equal;
 - a landmark at the search's start is left out of that search
-  (:meth:`LandmarkTable.goal_distances`);
+  (:meth:`LandmarkTable.goal_distances`); with ``exact_only`` (the controller's), a search
+  towards a landmark reads that landmark's exact field alone;
 - voxels that a landmark cannot reach contribute nothing for it (no ``inf``).
 """
 
