@@ -158,8 +158,8 @@ class LandmarkTable:
         row = self.row_of(start_cell)
         if row >= 0:
             values[row] = UNREACHABLE
-        own = self.row_of(goal_cell)
-        if self.exact_only and own >= 0 and own != row:
+        own = self.row_of(goal_cell) if self.exact_only else -1
+        if own >= 0 and own != row:
             values[:] = UNREACHABLE
             values[own] = 0.0
         return values
