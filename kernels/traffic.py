@@ -11,6 +11,7 @@ queries are :mod:`dtapp.kernels.traffic_queries`' (over the geometry of
 """
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -247,11 +248,12 @@ class TrafficIndex:
             p1=np.concatenate([p.p1 for p in parts]),
         )
 
-    def near(self, point: NDArray[np.float64], reach: float) -> Segments:
+    def near(self, point: NDArray[np.float64], reach: float, after: float = -math.inf) -> Segments:
         """The living segments whose horizontal box comes within ``reach`` of ``point``
-        (metres) at any time, as inserted, in pool order: those listed in the grid cells
-        that ``point``'s square of half-side ``reach`` covers, over every time bucket in use
-        (so possibly a few more)."""
+        (metres) at any time, and which end at or after ``after`` (s), as inserted, in pool
+        order: those listed in the grid cells that ``point``'s square of half-side ``reach``
+        covers, over every time bucket in use from ``after``'s on (so possibly a few more:
+        a segment is listed in the bucket of its end, so none that ends later is missed)."""
         g = self.grid
         x, y = float(point[0]), float(point[1])
         cells = np.clip(
@@ -260,6 +262,8 @@ class TrafficIndex:
             CELL_LIMIT,
         ).astype(np.int64)
         first, last = self._buckets
+        if after > -math.inf:
+            first = max(first, int(np.clip(math.floor(after / g.bucket), -CELL_LIMIT, CELL_LIMIT)))
         x_lo, y_lo, x_hi, y_hi = (int(c) for c in cells)
         gather = _kernels().gather
         while True:

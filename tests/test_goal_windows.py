@@ -5,8 +5,17 @@ from __future__ import annotations
 import numpy as np
 
 from dtapp.kernels.conflicts import Segments
-from dtapp.kernels.occupancy import PLAN_MARGIN
-from dtapp.search.goal_windows import _approach_end, blocked_arrivals, first_clear, merge_open
+from dtapp.kernels.occupancy import PLAN_MARGIN, SoftObstacles
+from dtapp.kernels.traffic import TrafficIndex
+from dtapp.search.goal_windows import (
+    _approach_end,
+    approach_distance,
+    blocked_arrivals,
+    first_clear,
+    goal_blocks,
+    merge_open,
+)
+from dtapp.search.legs import LegRequest
 
 
 def segments_of(rows: list[tuple[int, float, float, list[float], list[float]]]) -> Segments:
@@ -166,3 +175,29 @@ def test_the_approach_end_is_the_exact_maximum_over_the_span() -> None:
             assert sampled.max() - 1e-9 <= ends[k] <= max(sampled.max(), hi[k]) + step + 1e-9
             tried += bool(sampled.max() > hi[k] + 1e-6)
     assert tried > 20  # the approach does extend many blocks
+
+
+def test_blocks_from_the_index_read_only_what_can_still_block_and_agree_after_departure() -> None:
+    # goal_blocks over a TrafficIndex reads the segments that end after the departure (less
+    # a margin); from the earliest arrival on, its first clear instants are those of every
+    # segment's blocks (the SoftObstacles store, read whole)
+    radius, rows = random_traffic(seed=9, count=120, box=(0.0, 12.0))
+    store = SoftObstacles(radius, 0.5)
+    index = TrafficIndex(radius, 0.5)
+    for uav in range(1, 8):
+        mine = [r for r in rows if r[0] == uav]
+        store.insert(uav, segments_of(mine))  # type: ignore[arg-type]
+        index.insert(uav, segments_of(mine))  # type: ignore[arg-type]
+    fewer = 0
+    for depart in (0.0, 12.0, 25.0, 38.0):
+        request = LegRequest(
+            start=(0, 0, 3), goal=(3, 3, 3), depart=depart, speed=2.0, exempt=(), goal_wait=2.0,
+            radius=0.7,
+        )  # fmt: skip
+        whole = goal_blocks(store, 2.0, request, 0)
+        read = goal_blocks(index, 2.0, request, 0)
+        fewer += int(len(read) < len(whole))
+        earliest = depart + approach_distance(request, 2.0) / request.speed
+        for t in np.linspace(earliest, 80.0, 800):
+            assert first_clear(read, float(t)) == first_clear(whole, float(t)), (depart, t)
+    assert fewer > 0  # the departure did leave traffic out

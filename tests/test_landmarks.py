@@ -276,3 +276,29 @@ def test_auto_uses_landmarks_in_a_city_and_the_plans_validate() -> None:
     assert auto.status == off.status == "solved"
     assert auto.stats["expansions"] < off.stats["expansions"]
     assert math.isclose(auto.stats["flowtime"], off.stats["flowtime"], rel_tol=0.02)
+
+
+def test_goal_detour_leaves_out_the_rows_of_unobstructed_flights_only() -> None:
+    # open air but for a wall across y = 6: a goal in the hub's open half is a straight
+    # flight (no row), one behind the wall a detour (its row); the bound stays admissible
+    free = np.ones((12, 13, 4), np.bool_)
+    free[1:11, 6, :] = False
+    hub = np.array([[5, 2, 1]])
+    table = hub_landmarks(free, hub, True, goal_detour=1.0)
+    assert table is not None
+    table.towards((9, 4, 2), (5, 2, 1))
+    assert table.goal is None
+    behind = (5, 10, 1)
+    table.towards(behind, (5, 2, 1))
+    assert table.goal == behind
+    truth = distance_field_reference(free, behind, True)
+    values = table.goal_distances((5, 2, 1), behind)
+    for v in np.argwhere(free)[::7]:
+        assert table.bound(v, values) <= truth[table.flat(v)]
+    # a straight flight after it keeps the last row (which serves that goal alone)
+    table.towards((2, 3, 1), (5, 2, 1))
+    assert table.goal == behind
+    assert table.goal_distances((5, 2, 1), (2, 3, 1))[-1] == UNREACHABLE
+    # without goal_detour every goal gets its row
+    always = hub_landmarks(free, hub, True)
+    assert always is not None and always.towards((9, 4, 2), (5, 2, 1)).goal == (9, 4, 2)

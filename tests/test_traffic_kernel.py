@@ -200,6 +200,16 @@ def test_near_finds_every_segment_within_reach_as_inserted() -> None:
         }
         assert within <= found
         assert len(found) == len(near)  # each once
+        # from an instant on: every one of them that ends then or later, and none before
+        # its time bucket
+        after = float(rng.uniform(0, 260))
+        later = index.near(point, reach, after)
+        kept = {(int(u), float(a)) for u, a in zip(later.uav, later.t0, strict=True)}
+        ends = zip(near.uav, near.t0, near.t1, strict=True)
+        ending = {(int(u), float(a)) for u, a, b in ends if b >= after}
+        assert ending <= kept <= found
+        bucket = index.grid.bucket
+        assert np.all(np.floor(later.t1 / bucket) >= np.floor(after / bucket))
         # only the grid's cell granularity adds more: nothing beyond a cell's diagonal
         cell = index.grid.cell
         assert found <= {

@@ -13,10 +13,14 @@ from dtapp.config import PlanConfig
 from dtapp.kernels.sfipp import MAX_LANDMARKS
 from dtapp.model import Fleet, NoFlyZone, Scenario
 from dtapp.plugin_manager import Parts, default_parts
-from dtapp.search.landmarks import LandmarkTable, hub_landmarks
+from dtapp.search.landmarks import GOAL_SLACK, LandmarkTable, hub_landmarks
 from dtapp.search.legs import SearchOptions, SearchSpace
 from dtapp.search.planner import LegPlanner, search_space
 from dtapp.solve.run import search_options
+
+GOAL_DETOUR = GOAL_SLACK
+"""Voxel edges of detour (beyond the octile distance) up to which an outbound leg goes
+without a goal row (:attr:`~dtapp.search.landmarks.LandmarkTable.goal_detour`)."""
 
 
 class PlanningContext:
@@ -90,5 +94,6 @@ class PlanningContext:
                 limit=MAX_LANDMARKS - 1,
                 known=self._landmarks,
                 exact_only=True,
+                goal_detour=GOAL_DETOUR,
             )
         return replace(self._options, landmarks=self._landmarks)

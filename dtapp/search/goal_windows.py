@@ -35,6 +35,10 @@ from dtapp.search.legs import LegRequest
 
 EDGE = 1e-9
 """Seconds taken off each end of a blocked interval."""
+PAST_MARGIN = 1.0
+"""Seconds before a leg's departure from which :func:`goal_blocks` reads the traffic: far
+more than the rounding of the search's arrival bounds, so that no arrival it asks about
+can fall before the blocks it is given start to be exact."""
 
 
 def blocked_arrivals(
@@ -165,10 +169,17 @@ def goal_blocks(
     soft: TrafficIndex | SoftObstacles, voxel_size: float, request: LegRequest, self_row: int
 ) -> NDArray[np.float64]:
     """:func:`blocked_arrivals` at ``request.goal`` among the paths of ``soft`` (either
-    store; from a :class:`TrafficIndex`, only the rows whose paths come near the goal)."""
+    store; from a :class:`TrafficIndex`, only the segments that come near the goal and end
+    after ``request.depart`` less :data:`PAST_MARGIN`).
+
+    Exact for every arrival at or after ``request.depart`` plus the straight flight to the
+    goal, the earliest any leg from that departure (or a later one) can arrive, which is all
+    its users ask about: a segment that ends at ``t1`` blocks arrivals until ``t1`` plus the
+    approach's flight at most (:func:`_approach_end`), so one that ends before the
+    departure blocks nothing from that instant on."""
     point = np.asarray(request.goal, np.float64) * voxel_size
     return blocked_arrivals(
-        nearby_traffic(soft, point, request.radius + 1.0),
+        nearby_traffic(soft, point, request.radius + 1.0, after=request.depart - PAST_MARGIN),
         soft.radius,
         soft.safety_buffer,
         request.radius,
@@ -181,13 +192,17 @@ def goal_blocks(
 
 
 def nearby_traffic(
-    soft: TrafficIndex | SoftObstacles, point: NDArray[np.float64], reach: float
+    soft: TrafficIndex | SoftObstacles,
+    point: NDArray[np.float64],
+    reach: float,
+    after: float = -math.inf,
 ) -> Segments:
     """The segments of ``soft`` that may come within ``reach`` plus any UAV's conflict
     distance of ``point`` (metres): from a :class:`TrafficIndex`, those its grid lists
-    near the point (:meth:`TrafficIndex.near`); from a :class:`SoftObstacles` store, all."""
+    near the point and that end at or after ``after`` (:meth:`TrafficIndex.near`); from a
+    :class:`SoftObstacles` store, all."""
     if isinstance(soft, TrafficIndex):
-        return soft.near(point, reach + soft.max_radius + soft.safety_buffer)
+        return soft.near(point, reach + soft.max_radius + soft.safety_buffer, after)
     return Segments(soft.uav, soft.t0, soft.t1, soft.p0, soft.p1)
 
 

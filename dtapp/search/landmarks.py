@@ -32,7 +32,13 @@ Decisions:
 - a landmark at the search's start is left out of that search
   (:meth:`LandmarkTable.goal_distances`); with ``exact_only`` (the controller's), a search
   towards a landmark reads that landmark's exact field alone;
-- voxels that a landmark cannot reach contribute nothing for it (no ``inf``).
+- voxels that a landmark cannot reach contribute nothing for it (no ``inf``);
+- with ``goal_detour`` (the controller's), an outbound leg gets no goal row when the hub's
+  field says its shortest flight is within that many voxel edges of the octile distance:
+  nothing stands in the way, the octile estimate is already near exact along it, and the
+  row's A* (about 14 ms on the 8-hub city day) would cost more than the search it guides
+  (a median 300 expansions, 5 ms). On that day's first 1,500 requests it left out half the
+  rows and the replay took 86 s instead of 109 s, with the same acceptances.
 """
 
 from __future__ import annotations
@@ -51,6 +57,8 @@ from dtapp.kernels.sfipp import MAX_LANDMARKS
 from dtapp.kernels.sfipp_layout import LAZY
 from dtapp.search.pruning import OFFSETS
 
+SQRT2 = math.sqrt(2.0)
+SQRT3 = math.sqrt(3.0)
 FEW_HUBS = 7
 """The batch planner's most distinct hubs with fields (:func:`hub_landmarks`' default)."""
 MARGIN = 2.0**-40
@@ -88,6 +96,10 @@ class LandmarkTable:
     goal_slack: float = GOAL_SLACK
     """:meth:`towards` makes the goal row exact within this many voxel edges of the
     shortest flights."""
+    goal_detour: float | None = None
+    """When set, :meth:`towards` leaves the goal row as it is for a goal whose exact
+    distance from the guiding landmark exceeds the octile distance by at most this many
+    voxel edges (see the module docstring); ``None``: every goal gets its row."""
     exact_only: bool = False
     """Hand a search towards a landmark that landmark's own field alone: it is exact, so
     every other row can only tie it (or pass it by a rounding), and each bound the search
@@ -127,21 +139,28 @@ class LandmarkTable:
 
     def towards(self, goal: Iterable[int], start: Iterable[int]) -> LandmarkTable:
         """Fill the goal row for flights to ``goal`` guided by the landmark at ``start``
-        (nothing happens when ``start`` is no landmark or cannot reach ``goal``); returns
-        ``self``. The previous goal row is overwritten: one goal at a time."""
+        (nothing happens when ``start`` is no landmark or cannot reach ``goal``, or when
+        :attr:`goal_detour` says the row is not worth its A*); returns ``self``. The
+        previous goal row is overwritten: one goal at a time."""
         x, y, z = (int(v) for v in goal)
         target = (x, y, z)
         row = self.row_of(start)
         if row < 0 or self.goal == target:
             return self
         guide = self.distance[row]
-        if guide[self.flat(target)] < 0:
+        exact = float(guide[self.flat(target)])
+        if exact < 0:
             return self
+        if self.goal_detour is not None:
+            span = np.sort(np.abs(np.asarray(target) - np.asarray(self.cells[row])))
+            octile = (SQRT3 - SQRT2) * span[0] + (SQRT2 - 1.0) * span[1] + span[2]
+            if exact - float(octile) <= self.goal_detour:
+                return self
         self._goal[0] = None
-        cells, exact, k = self.builder.settled_towards(target, guide, self.goal_slack)
+        cells, settled, k = self.builder.settled_towards(target, guide, self.goal_slack)
         goal_row = self.distance[len(self)]
         goal_row[self._written[0]] = LAZY
-        goal_row[cells] = exact
+        goal_row[cells] = settled
         self._written[0], self._lazy[0] = cells, (row, k)
         self._goal[0] = target
         return self
@@ -189,6 +208,7 @@ def hub_landmarks(
     goal_slack: float = GOAL_SLACK,
     known: LandmarkTable | None = None,
     exact_only: bool = False,
+    goal_detour: float | None = None,
 ) -> LandmarkTable | None:
     """The distance fields of the distinct ``hubs`` (``(n, 3)``), or ``None`` when there are
     more than ``limit`` of them (or none). The fields of a ``known`` table over the same
@@ -212,6 +232,7 @@ def hub_landmarks(
         margin=float(distance.max(initial=0.0)) * MARGIN,
         builder=builder,
         goal_slack=goal_slack,
+        goal_detour=goal_detour,
         exact_only=exact_only,
     )
 
