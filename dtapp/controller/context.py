@@ -22,6 +22,12 @@ GOAL_DETOUR = GOAL_SLACK
 """Voxel edges of detour (beyond the octile distance) up to which an outbound leg goes
 without a goal row (:attr:`~dtapp.search.landmarks.LandmarkTable.goal_detour`)."""
 
+WINDOW_EXPANSIONS = 20_000
+"""Expansion cap of a take-off window's try (``SearchOptions.window_expansions``; the batch
+planner's is 50,000). A try that fails costs its cap and is followed by the full search; on
+the 8-hub city day's first 1,500 requests, 20,000 decided every request as 50,000 did with
+a fifth fewer expansions."""
+
 
 class PlanningContext:
     """The static side of the controller's planning (see the module docstring)."""
@@ -39,7 +45,11 @@ class PlanningContext:
         self.zones: tuple[NoFlyZone, ...] = tuple(map_scenario.no_fly_zones)
         self.leg_planner: LegPlanner = parts["planner"].create(config.planner)
         self.neighbourhood = parts["neighbourhood"].create(config.neighbourhood)
-        self._options = replace(search_options(config, parts), max_expansions=max_expansions)
+        self._options = replace(
+            search_options(config, parts),
+            max_expansions=max_expansions,
+            window_expansions=min(max_expansions, WINDOW_EXPANSIONS),
+        )
         self._mask = map_scenario.obstacle_mask
         self._space: SearchSpace | None = None
         self._hubs: set[tuple[int, int, int]] = set()

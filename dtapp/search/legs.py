@@ -93,6 +93,9 @@ class SearchOptions:
     """Outbound legs whose earliest arrival the traffic at the delivery blocks first try a
     take-off delayed to the delivery's first clear window (:mod:`dtapp.solve.roundtrip`);
     ``False``: the paper's take-off at ``t_init`` (or an NFZ's closing)."""
+    window_expansions: int = 50_000
+    """Expansion cap of each window or hub take-off try (:mod:`dtapp.solve.takeoff`); the
+    full search that follows a failed try keeps ``max_expansions``."""
     landmarks: LandmarkTable | None = None
     """Distance fields that strengthen the heuristic to ``max(h, landmark bound)``
     (:mod:`dtapp.search.landmarks`); ``None``: the plain heuristic (the paper)."""

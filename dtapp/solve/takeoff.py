@@ -37,8 +37,6 @@ from dtapp.search.goal_windows import first_clear, goal_blocks, nearby_traffic
 from dtapp.search.legs import LegRequest, LegResult, SearchOptions, SearchSpace
 from dtapp.search.planner import LegPlanner, SoftStore
 
-WINDOW_EXPANSIONS = 50_000
-"""Expansion cap of each window take-off try (see the module docstring)."""
 WINDOW_TRIES = 3
 """Clear windows tried, in order, before the full search."""
 
@@ -60,7 +58,7 @@ def window_takeoff(
     opens = first_clear(blocks, earliest)
     if opens <= earliest:
         return None, 0
-    capped = replace(options, max_expansions=min(options.max_expansions, WINDOW_EXPANSIONS))
+    capped = replace(options, max_expansions=min(options.max_expansions, options.window_expansions))
     spent = 0
     for _ in range(WINDOW_TRIES):
         if opens > request.latest_arrival:
@@ -115,7 +113,7 @@ def hub_takeoff(
     blocks = goal_blocks(soft, vs, replace(request, goal=request.start, goal_wait=0.0), row)
     if not len(blocks):
         return None, 0  # nobody is near the hub: its clear windows are all time
-    capped = replace(options, max_expansions=min(options.max_expansions, WINDOW_EXPANSIONS))
+    capped = replace(options, max_expansions=min(options.max_expansions, options.window_expansions))
     closes = np.append(blocks[1:, 0], math.inf)
     spent = tries = 0
     for opens, shut in zip(blocks[:, 1].tolist(), closes.tolist(), strict=True):
