@@ -262,7 +262,7 @@ class TrafficIndex:
             CELL_LIMIT,
         ).astype(np.int64)
         first, last = self._buckets
-        if after > -math.inf:
+        if math.isfinite(after):
             first = max(first, int(np.clip(math.floor(after / g.bucket), -CELL_LIMIT, CELL_LIMIT)))
         x_lo, y_lo, x_hi, y_hi = (int(c) for c in cells)
         gather = _kernels().gather
