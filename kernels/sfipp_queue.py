@@ -170,9 +170,9 @@ def queue_funcs() -> QueueFuncs:
     ) -> Any:  # fmt: skip
         # (f, the heap's tie value, larger first) as dtapp.search.sfipp_reference's key(): f is
         # g + w h, for conflict-free states (with traffic) no earlier than the first instant
-        # a conflict-free arrival is possible (dtapp.search.goal_windows); ties: g (deepest
-        # first), with blocked times the goal first, then raised states nearest the goal
-        # first and a state's labels earliest first
+        # a conflict-free arrival is possible plus (w - 1) h (dtapp.search.goal_windows);
+        # ties: g (deepest first), with blocked times the goal first, then raised states
+        # nearest the goal first and a state's labels earliest first
         f = g + weight * h
         tie = g
         if ti.static(traffic):  # noqa: SIM102 (static branch)
@@ -180,7 +180,7 @@ def queue_funcs() -> QueueFuncs:
                 if at_goal != 0:
                     tie = ti.math.inf
                 elif c == 0:
-                    clear = first_clear_f(blocks, n_blk, g + h)
+                    clear = first_clear_f(blocks, n_blk, g + h) + (weight - 1.0) * h
                     if clear > f:
                         f = clear
                         tie = RAISED - (h * RAISED_H + g)

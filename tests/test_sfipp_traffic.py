@@ -13,7 +13,7 @@ from dtapp.kernels.occupancy import SoftObstacles
 from dtapp.kernels.traffic import LATE_MARGIN, TrafficIndex
 from dtapp.model import Scenario, Solution, UavPath
 from dtapp.plugins.pruning import directional, no_pruning
-from dtapp.search.legs import SearchOptions
+from dtapp.search.legs import LegRequest, SearchOptions
 from dtapp.search.planner import search_space
 from dtapp.search.sfipp import plan_leg_kernel
 from dtapp.search.sfipp_reference import plan_leg_reference
@@ -225,3 +225,92 @@ def test_a_late_entry_waits_out_a_neighbours_handover(planner: Any) -> None:
     k = int(np.argmax(xs == 6))  # the arrival
     assert xs[k - 2] == 8 and times[k - 2] == pytest.approx(13.0 + LATE_MARGIN)
     assert times[k] == pytest.approx(15.0 + LATE_MARGIN) and times[k] <= 15.1
+
+
+def a_goal_blocked_for_a_minute() -> tuple[Scenario, SoftObstacles]:
+    """``u0`` hands over at (20, 8, 1) from about 19 s to 79 s; ``u1``, airborne at
+    (1, 8, 1) from 1 s, must arrive there with nobody near (19 m of flight, open air)."""
+    u0 = b.uav("u0", hub=(20, 1, 1), delivery=(20, 8, 1), t_init=12.0, radius=0.5, wait=60.0)
+    u1 = b.uav("u1", hub=(1, 8, 1), delivery=(20, 8, 1), t_init=1.0, radius=0.5, wait=2.0)
+    s = parse_scenario(b.scenario([u0, u1], shape=(24, 17, 3), safety_buffer=0.5))
+    soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
+    first = plan_roundtrip(s, search_space(s), 0, NONE, plan_leg_kernel)
+    assert first.path is not None
+    soft.insert(0, path_segments(first.path, 0, s.grid.voxel_size))
+    return s, soft
+
+
+@pytest.mark.parametrize("weight", [1.0, 1.5, 3.0])
+def test_a_weighted_search_waits_near_a_blocked_goal_not_everywhere(weight: float) -> None:
+    # the weighted order ranks a state in a blocked period by its first clear arrival plus
+    # the weighting of its remaining flight, as an unblocked one is ranked: otherwise a
+    # state far from the goal, whose g + w h only grows by h's weighting, outranks every
+    # state that waits near the goal, and the search waits in every voxel of the map first
+    s, soft = a_goal_blocked_for_a_minute()
+    space = search_space(s)
+    request = LegRequest(
+        start=(1, 8, 1), goal=(20, 8, 1), depart=1.0, speed=1.0, exempt=((1, 8, 1), (20, 8, 1)),
+        radius=0.5, goal_wait=2.0,
+    )  # fmt: skip
+    options = replace(NONE, heuristic_weight=weight)
+    kernel = plan_leg_kernel(space, request, options, soft, 1)
+    reference = plan_leg_reference(space, request, options, soft, 1)
+    assert kernel.found and kernel.conflicts == 0
+    assert np.array_equal(kernel.cells, reference.cells)
+    assert np.array_equal(kernel.times, reference.times)
+    assert kernel.expanded == reference.expanded
+    plain = plan_leg_kernel(space, request, NONE, soft, 1)
+    assert kernel.arrival <= plain.arrival + (weight - 1.0) * 19.0 + 1e-9
+    assert kernel.expanded <= 2 * plain.expanded
+
+
+def shared_hub_traffic(seed: int, planned: int) -> tuple[Scenario, SoftObstacles]:
+    """A seeded random day at three ground hubs; the first ``planned`` UAVs' roundtrips
+    (planned in order) are the traffic."""
+    rng = np.random.default_rng(seed)
+    n, size = int(rng.integers(10, 40)), int(rng.integers(14, 30))
+    hubs = [(int(rng.integers(0, size)), int(rng.integers(0, size)), 0) for _ in range(3)]
+    uavs = []
+    for k in range(n):
+        delivery = (int(rng.integers(0, size)), int(rng.integers(0, size)), int(rng.integers(0, 4)))
+        uavs.append(
+            b.uav(
+                f"u{k}", hub=hubs[k % 3], delivery=delivery if delivery != hubs[k % 3] else
+                (size // 2, size // 2, 2), t_init=float(rng.uniform(1, 30)),
+                speed=float(rng.uniform(0.8, 2.0)), radius=float(rng.uniform(0.3, 0.8)),
+                wait=float(rng.uniform(2, 20)),
+            )
+        )  # fmt: skip
+    s = parse_scenario(b.scenario(uavs, shape=(size, size, 4), safety_buffer=0.3))
+    space = search_space(s)
+    soft = SoftObstacles(radius=s.fleet.radius, safety_buffer=s.safety_buffer)
+    for row in range(planned):
+        path = plan_roundtrip(s, space, row, SearchOptions(directional()), plan_leg_kernel, soft)
+        if path.path is not None:
+            soft.insert(row, path_segments(path.path, row, s.grid.voxel_size))
+    return s, soft
+
+
+def test_the_weighted_order_dives_to_a_blocked_goal_as_the_plain_one_arrives() -> None:
+    # with weight 1.5, a blocked state ranked at its bare first clear arrival sat below
+    # every unblocked state's g + 1.5 h, and the search expanded as many states as the
+    # plain order (1,740 here); ranked with its weighting it expands 19, arriving no later
+    s, soft = shared_hub_traffic(seed=18, planned=11)
+    fleet, row = s.fleet, 11
+    hub = tuple(int(v) for v in fleet.hub[row])
+    delivery = tuple(int(v) for v in fleet.delivery[row])
+    request = LegRequest(
+        start=hub, goal=delivery, depart=float(fleet.t_init[row]), speed=float(fleet.speed[row]),
+        exempt=(hub, delivery), radius=float(fleet.radius[row]), goal_wait=float(fleet.wait[row]),
+    )  # fmt: skip
+    space = search_space(s)
+    plain = plan_leg_kernel(space, request, SearchOptions(directional()), soft, row)
+    options = SearchOptions(directional(), heuristic_weight=1.5)
+    weighted = plan_leg_kernel(space, request, options, soft, row)
+    reference = plan_leg_reference(space, request, options, soft, row)
+    assert plain.found and weighted.found and weighted.conflicts == plain.conflicts == 0
+    assert plain.expanded > 1000
+    assert weighted.expanded < 100
+    assert weighted.arrival <= plain.arrival + 1e-9
+    assert np.array_equal(weighted.cells, reference.cells)
+    assert np.array_equal(weighted.times, reference.times)

@@ -11,8 +11,12 @@ conflict distance) round the goal on ``(lo_k, hi_k)``.
 
 For a state with no conflicts so far, ``W(g + h)`` (the first unblocked instant at or after
 its earliest possible arrival) is a lower bound of every conflict-free completion, so the
-search orders those states by ``max(g + w h, W(g + h))``: states that could only arrive in a
-blocked period wait behind the ones that can arrive when the goal is clear. States that
+search orders those states by ``max(g + w h, W(g + h) + (w - 1) h)``: states that could only
+arrive in a blocked period wait behind the ones that can arrive when the goal is clear. With a
+weighted order (``w > 1``) the raised key keeps the weighting of the remaining flight that
+every unblocked key has; at the bare ``W(g + h)`` a raised state near the goal would rank
+below each state farther off whose ``g + w h`` is still short of it, and the search would
+wait in all of those first. States that
 already met someone keep the plain order (their completions may meet more). Nothing is
 pruned: the bound only orders, so the search stays complete.
 

@@ -52,7 +52,8 @@ the law where the paper's pseudo-code is loose:
 - **Blocked arrivals** (with traffic and ``SearchOptions.blocked_arrivals``,
   :mod:`dtapp.search.goal_windows`): a state with no conflict
   whose earliest arrival ``g + h`` falls in a time at which no conflict-free arrival is
-  possible is *raised*: its ``f`` becomes the first clear instant after it. On equal ``f``
+  possible is *raised*: its ``f`` becomes the first clear instant after it, plus the
+  weighting ``(w - 1) h`` of its remaining flight that an unraised ``g + w h`` has. On equal ``f``
   a node at the goal goes first (rank ``-inf``), then raised states nearest the goal first
   and, at one state, earliest ``g`` first (rank ``-(RAISED - (h RAISED_H + g))``), then the
   rest, deepest first. Nearest first dives towards the goal through the blocked period;
@@ -220,7 +221,7 @@ def plan_leg_reference(
             if cell == goal_cell:
                 rank = -math.inf
             elif c == 0:
-                clear = first_clear(blocks, g + hv)
+                clear = first_clear(blocks, g + hv) + (weight - 1.0) * hv
                 if clear > f:
                     f, rank = clear, -(RAISED - (hv * RAISED_H + g))
         return order_key(f), rank
