@@ -50,16 +50,15 @@ the law where the paper's pseudo-code is loose:
   ``f``), both 0 otherwise: a pruned neighbour that avoids traffic beats a promising one that
   meets it.
 - **Blocked arrivals** (with traffic and ``SearchOptions.blocked_arrivals``,
-  :mod:`dtapp.search.goal_windows`): a state with no conflict
-  whose earliest arrival ``g + h`` falls in a time at which no conflict-free arrival is
-  possible is *raised*: its ``f`` becomes the first clear instant after it, plus the
-  weighting ``(w - 1) h`` of its remaining flight that an unraised ``g + w h`` has. On equal ``f``
-  a node at the goal goes first (rank ``-inf``), then raised states nearest the goal first
-  and, at one state, earliest ``g`` first (rank ``-(RAISED - (h RAISED_H + g))``), then the
-  rest, deepest first. Nearest first dives towards the goal through the blocked period;
-  earliest first at one state keeps its labels in the order of their arrivals, which the
-  closed-state rule below needs (a later label expanded first would close the state to an
-  earlier one).
+  :mod:`dtapp.search.goal_windows`): a state with no conflict whose earliest arrival ``g + h``
+  falls in a time at which no conflict-free arrival is possible is *raised*: its ``f`` becomes
+  the first clear instant after it plus the weighting ``(w - 1) h`` of its remaining flight that
+  an unraised ``g + w h`` has. On equal ``f`` a node at the goal goes first (rank ``-inf``),
+  then raised states nearest the goal first and, at one state, earliest ``g`` first (rank
+  ``-(RAISED - (h RAISED_H + g))``), then the rest, deepest first. Nearest first dives towards
+  the goal through the blocked period; earliest first at one state keeps its labels in the order
+  of their arrivals, which the closed-state rule below needs (a later label expanded first would
+  close the state to an earlier one).
 - **Dominance**: an arrival at ``g1`` dominates a later one at ``g2`` at the same (voxel,
   interval) state when it has no more conflicts (by bucket ``min(c, 3)``) and hovering there
   from ``g1`` to ``g2`` meets no soft obstacle: it could wait and do the same. So each node
