@@ -292,9 +292,10 @@ def shared_hub_traffic(seed: int, planned: int) -> tuple[Scenario, SoftObstacles
 
 
 def test_the_weighted_order_dives_to_a_blocked_goal_as_the_plain_one_arrives() -> None:
-    # with weight 1.5, a blocked state ranked at its bare first clear arrival sat below
-    # every unblocked state's g + 1.5 h, and the search expanded as many states as the
-    # plain order (1,740 here); ranked with its weighting it expands 19, arriving no later
+    # with weight 1.5, a blocked state ranked at its bare first clear arrival (not with the
+    # weighting that every unblocked g + 1.5 h carries) left the search expanding as many
+    # states as the plain order (1,740 here); ranked with its weighting it expands 19,
+    # arriving no later
     s, soft = shared_hub_traffic(seed=18, planned=11)
     fleet, row = s.fleet, 11
     hub = tuple(int(v) for v in fleet.hub[row])

@@ -14,11 +14,10 @@ its earliest possible arrival) is a lower bound of every conflict-free completio
 search orders those states by ``max(g + w h, W(g + h) + (w - 1) h)``: states that could only
 arrive in a blocked period wait behind the ones that can arrive when the goal is clear. With a
 weighted order (``w > 1``) the raised key keeps the weighting of the remaining flight that
-every unblocked key has; at the bare ``W(g + h)`` a raised state near the goal would rank
-below each state farther off whose ``g + w h`` is still short of it, and the search would
-wait in all of those first. States that
-already met someone keep the plain order (their completions may meet more). Nothing is
-pruned: the bound only orders, so the search stays complete.
+every unblocked key has, so that both are ranked on one scale (at the bare ``W(g + h)``, one
+search in the controller's traffic spent 100,000 expansions where the plain order found the
+path in 256). States that already met someone keep the plain order (their completions may meet
+more). Nothing is pruned: the bound only orders, so the search stays complete.
 
 Each blocked interval is narrowed by :data:`EDGE` seconds at both ends, so that float rounding
 against the search's own conflict test can only make the bound lower.
