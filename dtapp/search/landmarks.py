@@ -55,10 +55,9 @@ from numpy.typing import NDArray
 from dtapp.kernels.distance_field import MOVE_LENGTHS, UNREACHABLE, FieldBuilder
 from dtapp.kernels.sfipp import MAX_LANDMARKS
 from dtapp.kernels.sfipp_layout import LAZY
+from dtapp.search.legs import heuristic_time
 from dtapp.search.pruning import OFFSETS
 
-SQRT2 = math.sqrt(2.0)
-SQRT3 = math.sqrt(3.0)
 FEW_HUBS = 7
 """The batch planner's most distinct hubs with fields (:func:`hub_landmarks`' default)."""
 MARGIN = 2.0**-40
@@ -152,9 +151,8 @@ class LandmarkTable:
         if exact < 0:
             return self
         if self.goal_detour is not None:
-            span = np.sort(np.abs(np.asarray(target) - np.asarray(self.cells[row])))
-            octile = (SQRT3 - SQRT2) * span[0] + (SQRT2 - 1.0) * span[1] + span[2]
-            if exact - float(octile) <= self.goal_detour:
+            octile = heuristic_time(np.asarray(target), self.cells[row], "octile", 1.0, 1.0)
+            if exact - octile <= self.goal_detour:
                 return self
         self._goal[0] = None
         cells, settled, k = self.builder.settled_towards(target, guide, self.goal_slack)
