@@ -24,6 +24,7 @@ import datetime as dt
 import json
 import os
 import secrets
+import shutil
 import socket
 import subprocess
 import sys
@@ -52,6 +53,24 @@ def main() -> int:
     parser.add_argument(
         "--max-expansions", type=int, help="the service's leg-search cap (default its own)"
     )
+    parser.add_argument(
+        "--rate",
+        type=float,
+        default=0.0,
+        help="offered decisions/s of all users together, each user filing at an even pace "
+        "(default 0: no pause between calls)",
+    )
+    parser.add_argument(
+        "--hubs",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="start the service with the pool's hubs known in advance (serve --hubs), so "
+        "their fields are computed before it is ready (default); --no-hubs: in the batch "
+        "of each hub's first request",
+    )
+    parser.add_argument(
+        "--keep", help="copy the server's database, map, request pool and log to this folder"
+    )
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -61,6 +80,9 @@ def main() -> int:
         run_dtapp("generate", "day", "--requests", "20000", "--hours", "1", "--hubs", "8",
                "--constraints", "0", "--cancel-share", "0", "--seed", str(args.seed),
                "-o", str(pool), "--map-out", str(the_map))  # fmt: skip
+        hubs = sorted({tuple(json.loads(line)["uav"]["hub"]) for line in
+                       pool.read_text().splitlines() if '"request"' in line})  # fmt: skip
+        (work / "hubs.json").write_text(json.dumps([list(h) for h in hubs]))
         tokens = {secrets.token_hex(16): {"name": f"uss-{k}", "role": "operator"}
                   for k in range(args.operators)}  # fmt: skip
         authority = secrets.token_hex(16)
@@ -75,14 +97,18 @@ def main() -> int:
             [sys.executable, "-m", "dtapp.cli", "serve", str(the_map), "--db",
              str(work / "db.sqlite"), "--tokens", str(work / "tokens.json"), "--port",
              str(port), "--batch-window", str(args.batch_window), "--quiet",
-             *(["--max-expansions", str(args.max_expansions)] if args.max_expansions else [])],
+             *(["--max-expansions", str(args.max_expansions)] if args.max_expansions else []),
+             *(["--hubs", str(work / "hubs.json")] if args.hubs else [])],
             stdout=log, stderr=log,
         )  # fmt: skip
         try:
+            launched = time.monotonic()
             _wait(url, server)
+            startup = time.monotonic() - launched
             load_before = os.getloadavg()
             env = {**os.environ, "DTAPP_POOL": str(pool),
-                   "DTAPP_TOKENS": str(work / "operators.json")}  # fmt: skip
+                   "DTAPP_TOKENS": str(work / "operators.json"),
+                   "DTAPP_USER_RATE": str(args.rate / args.users)}  # fmt: skip
             subprocess.run(
                 ["locust", "-f", str(ROOT / "locustfile_serve.py"), "--headless",
                  "-u", str(args.users), "-r", str(args.users), "-t", f"{args.seconds}s",
@@ -105,6 +131,11 @@ def main() -> int:
         (work / "a.scenario.json").write_text(json.dumps(airspace["scenario"]))
         (work / "a.solution.json").write_text(json.dumps(airspace["solution"]))
         valid = dtapp_ok("validate", str(work / "a.scenario.json"), str(work / "a.solution.json"))
+        if args.keep:
+            keep = Path(args.keep)
+            keep.mkdir(parents=True, exist_ok=True)
+            for name in ("db.sqlite", "map.json", "pool.jsonl", "hubs.json", "server.log"):
+                shutil.copy2(work / name, keep / name)
     solution = airspace["solution"]
     record: dict[str, Any] = {
         "date": dt.date.today().isoformat(),
@@ -113,6 +144,7 @@ def main() -> int:
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
         ).stdout.strip(),
         "load_before": load_before,
+        "startup_s": startup,
         "load_after": os.getloadavg(),
         "settings": vars(args),
         "goals": GOALS,

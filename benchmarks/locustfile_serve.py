@@ -7,7 +7,8 @@ minute, the deadline with it), and files it with ``PUT /v1/operations/{id}``. An
 decision when it is 200 with state ``accepted`` or ``rejected``.
 
 Environment: ``DTAPP_POOL`` (the day's events file), ``DTAPP_TOKENS`` (a JSON list of
-operator tokens, dealt to the users in turn).
+operator tokens, dealt to the users in turn), ``DTAPP_USER_RATE`` (calls a second per user,
+at an even pace; absent or 0: none between calls).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import os
 import time
 from typing import Any
 
-from locust import HttpUser, constant, task
+from locust import HttpUser, constant, constant_throughput, task
 
 MIN_LEAD = 60.0
 """Seconds: the day's first requests are filed at its start for take-offs moments later;
@@ -40,12 +41,16 @@ def _pool() -> list[tuple[float, dict[str, Any]]]:
 POOL = _pool()
 with open(os.environ["DTAPP_TOKENS"], encoding="utf-8") as _tokens:
     TOKENS: list[str] = json.load(_tokens)
+USER_RATE = float(os.environ.get("DTAPP_USER_RATE", "0"))
+"""Calls a second each user files at (an even pace); 0: no pause between calls."""
 USERS = itertools.count()
 REQUESTS = itertools.count()
 
 
 class Operator(HttpUser):
-    wait_time = constant(0)
+    wait_time = (
+        constant_throughput(USER_RATE) if USER_RATE > 0 else constant(0)
+    )
 
     def on_start(self) -> None:
         token = TOKENS[next(USERS) % len(TOKENS)]

@@ -51,10 +51,13 @@ def test_a_stream_through_the_server_decides_as_the_replay_in_process(
     events.write_text("".join(json.dumps(e) + "\n" for e in _stream(3)))
     the_map = tmp_path / "map.json"
     the_map.write_text(json.dumps(tiny_map()))
+    # two of the hubs known in advance, on both sides: part of the settings decided with
+    hubs = tmp_path / "hubs.json"
+    hubs.write_text("[[0, 3, 0], [11, 7, 0]]")
     local = tmp_path / "local"
     assert main(["replay", str(the_map), str(events), "--out", str(local),
-                 "--batch-window", "0", "--quiet"]) == 0  # fmt: skip
-    server = Server(tmp_path).start()
+                 "--batch-window", "0", "--hubs", str(hubs), "--quiet"]) == 0  # fmt: skip
+    server = Server(tmp_path, extra=("--hubs", str(hubs))).start()
     try:
         remote = tmp_path / "remote"
         argv = ["replay", str(events), "--server", server.url, "--token", AUTHORITY,

@@ -61,12 +61,42 @@ def add_controller_flags(parser: argparse.ArgumentParser, time_limit_help: str) 
         default=ControllerConfig.max_expansions,
         help="expansions one leg search may take before its request is rejected",
     )
+    parser.add_argument(
+        "--hubs",
+        metavar="FILE",
+        help="JSON list of the hub cells known in advance ([[x, y, z], ...]): their landmark "
+        "fields are computed at the start, not in the batch of each one's first request",
+    )
     add_plan_flags(
         parser,
         batch_solvers=False,
         time_limit=(math.inf, time_limit_help),
         defaults={name: getattr(planner, name) for name in BATCH_DEFAULTS},
     )
+
+
+def hubs_from_file(path: str | None) -> tuple[tuple[int, int, int], ...]:
+    """The cells of ``--hubs FILE`` (none without it); a one-line error naming the flag and
+    the JSON path of what is wrong."""
+    import json
+
+    from dtapp.errors import DtappError
+
+    if path is None:
+        return ()
+    try:
+        with open(path, encoding="utf-8") as handle:
+            data = json.load(handle)
+    except (OSError, ValueError) as err:
+        raise DtappError(f"--hubs {path}: cannot read it as JSON: {err}") from None
+    if not isinstance(data, list):
+        raise DtappError(f"--hubs {path}: must be a JSON list of cells [x, y, z]")
+    cells = []
+    for k, cell in enumerate(data):
+        if not (isinstance(cell, list) and len(cell) == 3 and all(type(v) is int for v in cell)):
+            raise DtappError(f"--hubs {path}: [{k}]: must be 3 integers (a cell), got {cell!r}")
+        cells.append((cell[0], cell[1], cell[2]))
+    return tuple(cells)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -89,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
             batch_window=args.batch_window,
             plan=plan_config(args),
             max_expansions=args.max_expansions,
+            hubs=hubs_from_file(args.hubs),
         )
     except ValueError as err:
         raise DtappError(str(err)) from None

@@ -48,6 +48,11 @@ class ControllerConfig:
     max_expansions: int = 100_000
     """Expansions one leg search may take before the request is rejected (its search is then
     inconclusive; a deterministic bound on a decision's time)."""
+    hubs: tuple[tuple[int, int, int], ...] = ()
+    """Hub cells known in advance (``--hubs``): their landmark fields are computed when the
+    controller starts (:meth:`~dtapp.controller.Controller.prime`), not in the batch of
+    their first request. They take part in every search's heuristic from the first batch on,
+    so they are part of the settings the decisions depend on."""
 
     def __post_init__(self) -> None:
         if not (self.batch_window >= 0 and math.isfinite(self.batch_window)):
@@ -59,6 +64,9 @@ class ControllerConfig:
             )
         if self.max_expansions < 1:
             raise ValueError(f"--max-expansions: must be >= 1, got {self.max_expansions}")
+        for k, hub in enumerate(self.hubs):
+            if len(hub) != 3 or not all(type(v) is int for v in hub):
+                raise ValueError(f"--hubs: [{k}]: must be 3 integers (a cell), got {hub!r}")
 
     def window_end(self, t: float) -> float:
         """The decision time of a request received at ``t``: the end of its window."""

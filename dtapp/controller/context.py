@@ -38,6 +38,7 @@ class PlanningContext:
         config: PlanConfig,
         max_expansions: int,
         parts: Parts | None = None,
+        hubs: tuple[tuple[int, int, int], ...] = (),
     ) -> None:
         parts = parts or default_parts()
         self.map = map_scenario
@@ -52,6 +53,8 @@ class PlanningContext:
         )
         self._mask = map_scenario.obstacle_mask
         self._space: SearchSpace | None = None
+        self._known_hubs = frozenset(hubs)
+        """Hubs known in advance: in every table from the first on."""
         self._hubs: set[tuple[int, int, int]] = set()
         self._landmarks: LandmarkTable | None = None
 
@@ -93,6 +96,7 @@ class PlanningContext:
         if self.config.landmarks != "auto":
             return self._options
         new = {(int(h[0]), int(h[1]), int(h[2])) for h in np.asarray(hubs).reshape(-1, 3)}
+        new |= self._known_hubs
         if not new <= self._hubs:
             self._hubs |= new
             cells = np.array(sorted(self._hubs), np.int64)

@@ -22,7 +22,7 @@ import numpy as np
 
 from dtapp.check.contingent import CONTINGENT_KEY, contingent_reason
 from dtapp.check.path_rules import path_violations
-from dtapp.errors import EventsError
+from dtapp.errors import DtappError, EventsError
 from dtapp.formats.events import (
     CancelEvent,
     ConstraintEvent,
@@ -61,8 +61,9 @@ class Controller:
             raise EventsError("map: uavs must be empty (the requests come in the stream)")
         self.config = config or ControllerConfig()
         self.map = map_scenario
+        _check_hubs(map_scenario, self.config.hubs)
         self.ctx = PlanningContext(
-            map_scenario, self.config.plan, self.config.max_expansions, parts
+            map_scenario, self.config.plan, self.config.max_expansions, parts, self.config.hubs
         )
         self.reader = EventReader(map_scenario)
         self.traffic = LiveTraffic(map_scenario.safety_buffer, map_scenario.grid.voxel_size)
@@ -77,6 +78,13 @@ class Controller:
         self.rejections: Counter[str] = Counter()
         self.batch_latency: list[float] = []
         self.batches = 0
+
+    def prime(self) -> None:
+        """Compute the landmark fields of the hubs known in advance (``config.hubs``) now,
+        before the first request, rather than in its batch (which would compute them
+        anyway: the decisions are the same either way)."""
+        if self.config.hubs:
+            self.ctx.options(np.empty((0, 3), np.int64))
 
     # ------------------------------------------------------------------ intake
 
@@ -338,3 +346,14 @@ def _breach(scenario: Scenario, path: UavPath, zone: NoFlyZone) -> str | None:
 
 
 __all__ = ["Controller"]
+
+
+def _check_hubs(map_scenario: Scenario, hubs: tuple[tuple[int, int, int], ...]) -> None:
+    """Each hub known in advance is a free cell of the map (as a request's ``uav.hub``)."""
+    shape = map_scenario.grid.shape
+    mask = map_scenario.obstacle_mask
+    for k, cell in enumerate(hubs):
+        if not all(0 <= v < n for v, n in zip(cell, shape, strict=True)):
+            raise DtappError(f"--hubs: [{k}]: {list(cell)} is outside the map {list(shape)}")
+        if mask[cell]:
+            raise DtappError(f"--hubs: [{k}]: {list(cell)} is inside an obstacle")

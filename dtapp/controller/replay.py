@@ -54,6 +54,7 @@ def replay(
     archive = SpoolArchive(map_scenario.grid, folder)
     controller = Controller(map_scenario, config, archive=archive)
     started = time.perf_counter()
+    controller.prime()  # in the wall time, not in the first batch's latency
     interrupted = False
     try:
         with (

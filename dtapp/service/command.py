@@ -14,7 +14,7 @@ import sys
 from dtapp.cli import argtypes
 from dtapp.cli.exits import EXIT_OK
 from dtapp.cli.planflags import plan_config
-from dtapp.controller.command import add_controller_flags
+from dtapp.controller.command import add_controller_flags, hubs_from_file
 
 DEFAULT_WINDOW = 0.2
 """Wall seconds: operation requests that arrive this close to the first one waiting are
@@ -86,7 +86,10 @@ def run(args: argparse.Namespace) -> int:
         raise DtappError(f"{args.map}: uavs: must be empty (operations come over HTTP)")
     try:
         config = ControllerConfig(
-            batch_window=0.0, plan=plan_config(args), max_expansions=args.max_expansions
+            batch_window=0.0,
+            plan=plan_config(args),
+            max_expansions=args.max_expansions,
+            hubs=hubs_from_file(args.hubs),
         )
     except ValueError as err:
         raise DtappError(str(err)) from None
@@ -94,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
     prepare(store, args.db, map_scenario, config, args.clock)
     engine = Engine(map_scenario, config, store, args.clock, Faults.from_env())
     engine.resume(engine.rebuild(verify=args.verify_db))
+    engine.controller.prime()
     warm_up(map_scenario, config)
     worker = PlanningWorker(engine, args.batch_window)
     worker.start()

@@ -20,7 +20,7 @@ import contextlib
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -63,6 +63,7 @@ def settings_from_json(text: str) -> ControllerConfig:
         batch_window=data["batch_window"],
         plan=PlanConfig(**data["plan"]),
         max_expansions=data["max_expansions"],
+        hubs=tuple((int(x), int(y), int(z)) for x, y, z in data.get("hubs", ())),
     )
 
 
@@ -305,7 +306,7 @@ def warm_up(map_scenario: Scenario, config: ControllerConfig) -> None:
     if len(free) < 4:
         return
     a, b, c, d = (free[k].tolist() for k in (0, len(free) - 1, len(free) // 3, len(free) // 2))
-    controller = Controller(map_scenario, config)
+    controller = Controller(map_scenario, replace(config, hubs=()))  # no fields for it
     requests = [
         {"t": 0.0, "type": "request",
          "uav": {"id": f"warm-up-{k}", "hub": hub, "delivery": there, "t_init": 1.0,
