@@ -48,9 +48,7 @@ REQUESTS = itertools.count()
 
 
 class Operator(HttpUser):
-    wait_time = (
-        constant_throughput(USER_RATE) if USER_RATE > 0 else constant(0)
-    )
+    wait_time = constant_throughput(USER_RATE) if USER_RATE > 0 else constant(0)
 
     def on_start(self) -> None:
         token = TOKENS[next(USERS) % len(TOKENS)]

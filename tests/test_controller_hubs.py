@@ -86,7 +86,7 @@ def test_the_hubs_are_part_of_the_stored_settings() -> None:
     ("text", "message"),
     [
         ("[[1, 2, 0], [3, 4]]", "[1]: must be 3 integers (a cell), got [3, 4]"),
-        ('[[1, 2, 0.5]]', "[0]: must be 3 integers (a cell), got [1, 2, 0.5]"),
+        ("[[1, 2, 0.5]]", "[0]: must be 3 integers (a cell), got [1, 2, 0.5]"),
         ('{"hubs": []}', "must be a JSON list of cells [x, y, z]"),
         ("[[1, 2, 0]", "cannot read it as JSON"),
     ],
