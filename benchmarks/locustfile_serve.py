@@ -1,5 +1,5 @@
 """Locust users for ``benchmarks/bench_serve.py``: operators filing operations with
-``dtapp serve`` as fast as it answers.
+``dtapp serve``, as fast as it answers or on a random schedule of their own.
 
 Each user takes the next request of a pool (a ``dtapp-events/1`` day's requests, in order),
 moves it to the service's clock (take-off the same lead after now as in the day, at least a
@@ -7,8 +7,15 @@ minute, the deadline with it), and files it with ``PUT /v1/operations/{id}``. An
 decision when it is 200 with state ``accepted`` or ``rejected``.
 
 Environment: ``DTAPP_POOL`` (the day's events file), ``DTAPP_TOKENS`` (a JSON list of
-operator tokens, dealt to the users in turn), ``DTAPP_USER_RATE`` (calls a second per user,
-at an even pace; absent or 0: none between calls).
+operator tokens, dealt to the users in turn), ``DTAPP_USER_RATE`` (calls a second per user;
+absent or 0: none between calls).
+
+With a rate, each user files on a schedule of its own: the gaps between its calls are drawn
+from an exponential distribution of that mean (a Poisson process, seeded by the user's
+number), and a call whose scheduled instant has passed while the previous one was waiting
+for its answer goes at once. The offered load thus stays the rate whatever the latency (an
+open model). A fixed pace would not: after one slow batch every user waits for it, files at
+the same instant, and the users stay in step, filing in bursts of all of them at once.
 """
 
 from __future__ import annotations
@@ -16,10 +23,11 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import random
 import time
 from typing import Any
 
-from locust import HttpUser, constant, constant_throughput, task
+from locust import HttpUser, task
 
 MIN_LEAD = 60.0
 """Seconds: the day's first requests are filed at its start for take-offs moments later;
@@ -42,16 +50,23 @@ POOL = _pool()
 with open(os.environ["DTAPP_TOKENS"], encoding="utf-8") as _tokens:
     TOKENS: list[str] = json.load(_tokens)
 USER_RATE = float(os.environ.get("DTAPP_USER_RATE", "0"))
-"""Calls a second each user files at (an even pace); 0: no pause between calls."""
+"""Calls a second each user files (on average); 0: no pause between calls."""
 USERS = itertools.count()
 REQUESTS = itertools.count()
 
 
 class Operator(HttpUser):
-    wait_time = constant_throughput(USER_RATE) if USER_RATE > 0 else constant(0)
+    def wait_time(self) -> float:
+        if USER_RATE <= 0:
+            return 0.0
+        self.due += self.gaps.expovariate(USER_RATE)
+        return max(0.0, self.due - time.monotonic())
 
     def on_start(self) -> None:
-        token = TOKENS[next(USERS) % len(TOKENS)]
+        number = next(USERS)
+        self.gaps = random.Random(number)
+        self.due = time.monotonic()
+        token = TOKENS[number % len(TOKENS)]
         self.client.headers["Authorization"] = f"Bearer {token}"
         health = self.client.get("/healthz").json()
         self.offset = float(health["t"]) - time.time()

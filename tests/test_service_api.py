@@ -65,6 +65,28 @@ def test_health_needs_no_token(server: Server) -> None:
     assert reply.json() == {"status": "ok", "clock": "manual", "t": 0.0}
 
 
+def test_an_idle_connection_stays_open_between_calls_seconds_apart(server: Server) -> None:
+    import socket
+    import time
+
+    ask = f"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1:{server.port}\r\n\r\n".encode()
+    with socket.create_connection(("127.0.0.1", server.port), timeout=10) as conn:
+        for pause in (0.0, 6.0):  # longer than uvicorn's default keep-alive of 5 s
+            time.sleep(pause)
+            conn.sendall(ask)
+            answer = b""
+            while b"\r\n\r\n" not in answer:
+                chunk = conn.recv(4096)
+                assert chunk, f"closed after an idle {pause} s"
+                answer += chunk
+            head, body = answer.split(b"\r\n\r\n", 1)
+            length = int(next(line.split(b":")[1] for line in head.split(b"\r\n")
+                              if line.lower().startswith(b"content-length")))  # fmt: skip
+            while len(body) < length:
+                body += conn.recv(4096)
+            assert head.startswith(b"HTTP/1.1 200") and b'"status":"ok"' in body
+
+
 @pytest.mark.parametrize(
     "header",
     [None, "Bearer not-a-known-token-000", "Basic " + USS_A, "Bearer"],

@@ -21,6 +21,12 @@ DEFAULT_WINDOW = 0.2
 decided as one batch."""
 
 
+KEEP_ALIVE_S = 75
+"""Seconds an idle keep-alive connection stays open. uvicorn's default, 5 s, closes it while
+an operator that files every few seconds is about to send its next call on it: the call then
+fails on a closed connection (a race no server-side error records)."""
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("map", help="the map: a dtapp-scenario/1 file with no UAVs")
     parser.add_argument("--db", required=True, help="the SQLite database (made if absent)")
@@ -109,7 +115,14 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     try:
-        uvicorn.run(app, host=args.host, port=args.port, log_level="warning", access_log=False)
+        uvicorn.run(
+            app,
+            host=args.host,
+            port=args.port,
+            log_level="warning",
+            access_log=False,
+            timeout_keep_alive=KEEP_ALIVE_S,
+        )
     finally:
         worker.stop()
         store.close()
