@@ -55,8 +55,10 @@ def test_a_stream_through_the_server_decides_as_the_replay_in_process(
     hubs = tmp_path / "hubs.json"
     hubs.write_text("[[0, 3, 0], [11, 7, 0]]")
     local = tmp_path / "local"
+    # the service's own cap, as its docs tell a replay to take
     assert main(["replay", str(the_map), str(events), "--out", str(local),
-                 "--batch-window", "0", "--hubs", str(hubs), "--quiet"]) == 0  # fmt: skip
+                 "--batch-window", "0", "--hubs", str(hubs), "--max-expansions", "30000",
+                 "--quiet"]) == 0  # fmt: skip
     server = Server(tmp_path, extra=("--hubs", str(hubs))).start()
     try:
         remote = tmp_path / "remote"
@@ -113,3 +115,14 @@ def test_replay_flags_are_checked(tmp_path: Path, capsys: Any) -> None:
     argv = ["replay", "a.json", "b.jsonl", "--server", "http://127.0.0.1:1", "--out", "x"]
     assert main(argv) == 2
     assert "--server: give EVENTS alone" in capsys.readouterr().err
+
+
+def test_the_service_caps_its_searches_lower_than_the_replay() -> None:
+    from dtapp.cli.parser import build_parser
+    from dtapp.service.command import MAX_EXPANSIONS
+
+    parser = build_parser()
+    serve = parser.parse_args(["serve", "map.json", "--db", "x.sqlite"])
+    replay = parser.parse_args(["replay", "map.json", "day.jsonl", "--out", "out"])
+    assert serve.max_expansions == MAX_EXPANSIONS == 30_000
+    assert replay.max_expansions == 100_000

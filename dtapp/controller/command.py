@@ -49,17 +49,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
-def add_controller_flags(parser: argparse.ArgumentParser, time_limit_help: str) -> None:
+def add_controller_flags(
+    parser: argparse.ArgumentParser, time_limit_help: str, max_expansions: int | None = None
+) -> None:
     """The batch planner's flags, with the controller's defaults (``dtapp replay`` and
-    ``dtapp serve``)."""
+    ``dtapp serve``); ``max_expansions``: another default of the leg search's cap."""
     from dtapp.controller.config import ControllerConfig
 
     planner = ControllerConfig().plan
+    cap = ControllerConfig.max_expansions if max_expansions is None else max_expansions
     parser.add_argument(
         "--max-expansions",
         type=argtypes.positive_int,
-        default=ControllerConfig.max_expansions,
-        help="expansions one leg search may take before its request is rejected",
+        default=cap,
+        help=f"expansions one leg search may take before its request is rejected (default {cap})",
     )
     parser.add_argument(
         "--hubs",

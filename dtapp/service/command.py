@@ -21,6 +21,13 @@ DEFAULT_WINDOW = 0.2
 decided as one batch."""
 
 
+MAX_EXPANSIONS = 30_000
+"""The service's default cap of a leg search (``dtapp replay``'s is 100,000). On the load
+benchmark's city (docs/service.md, "Under load"; 2-core AMD EPYC), a search stopped at
+100,000 expansions in the traffic next to a busy hub took 0.9-3.7 s, beyond the service's
+latency goal of 1 s for a whole call; of the 24 searches in 2,348 that went past 30,000
+expansions, 14 stopped at the cap and 8 found a path. Stopped at 30,000, the searches took
+0.2-0.9 s."""
 KEEP_ALIVE_S = 75
 """Seconds an idle keep-alive connection stays open. uvicorn's default, 5 s, closes it while
 an operator that files every few seconds is about to send its next call on it: the call then
@@ -55,7 +62,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     # A wall-clock cap would make the decisions depend on the machine, and --verify-db
     # could then refuse a database its own server wrote.
-    add_controller_flags(parser, "wall-clock seconds per batch (default none)")
+    add_controller_flags(
+        parser, "wall-clock seconds per batch (default none)", max_expansions=MAX_EXPANSIONS
+    )
     parser.add_argument(
         "--verify-db",
         action="store_true",
