@@ -173,6 +173,13 @@ class QueryFuncs:
     """``(q, h, h2, g, hover, x0, d, x_max, wait, after)``: the earliest departure in
     ``[x0, x_max]`` whose transition (and hover of ``wait`` at ``h2``) meets nobody, else
     ``inf``; ``after != 0``: the late entry."""
+    departure_search: Any
+    """``free_departure``'s answer and whether it is final: ``(x, exact)``, ``exact`` 0
+    when the query ran out of window scratch (its ``inf`` then proves nothing). An exact
+    ``x`` (``after == 0``) is the least instant at or after ``x0`` that no window covers
+    when that is within ``x_max`` (and the hover's own limit), ``inf`` otherwise; so every
+    start in ``[x0, x]`` has the same answer, which the search reuses
+    (:mod:`dtapp.kernels.sfipp_kernel`)."""
     exits: Any
     """``(q, p, t_from, t_to) -> n``: the earliest ``EXITS`` instants in ``(t_from, t_to]``
     at which traffic leaves ``p``'s reach, ascending in ``q.exo[0:n]``."""
@@ -442,7 +449,7 @@ def query_funcs() -> QueryFuncs:
         box_walk_f(q, g, t_end, p, p, entering, ti.static(_Until(p, g, until)))
         return until
 
-    def free_departure(
+    def departure_search(
         q: Template, h: Any, h2: Any, g: float, hover: int, x0: float, d: float, x_max: float,
         wait: float, after: int,
     ) -> Any:  # fmt: skip
@@ -460,7 +467,15 @@ def query_funcs() -> QueryFuncs:
         result = inf
         if overflow == 0 and after == 0 and x <= x_max and x <= latest:
             result = x
-        return result
+        return ti.Vector([result, ti.select(overflow == 0, 1.0, 0.0)])
+
+    departure_search_f = compile_kernel(departure_search, "func")
+
+    def free_departure(
+        q: Template, h: Any, h2: Any, g: float, hover: int, x0: float, d: float, x_max: float,
+        wait: float, after: int,
+    ) -> Any:  # fmt: skip
+        return departure_search_f(q, h, h2, g, hover, x0, d, x_max, wait, after)[0]
 
     def exits(q: Template, p: Any, t_from: float, t_to: float) -> Any:
         n = 0
@@ -473,6 +488,7 @@ def query_funcs() -> QueryFuncs:
         hover_count=compile_kernel(hover_count, "func"),
         free_until=compile_kernel(free_until, "func"),
         free_departure=compile_kernel(free_departure, "func"),
+        departure_search=departure_search_f,
         exits=compile_kernel(exits, "func"),
         gather=listing,
     )

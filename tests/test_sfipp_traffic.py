@@ -315,3 +315,56 @@ def test_the_weighted_order_dives_to_a_blocked_goal_as_the_plain_one_arrives() -
     assert weighted.arrival <= plain.arrival + 1e-9
     assert np.array_equal(weighted.cells, reference.cells)
     assert np.array_equal(weighted.times, reference.times)
+
+
+def one_busy_hub(seed: int, n: int, size: int) -> tuple[Scenario, TrafficIndex]:
+    """``n`` UAVs from one ground hub within 11 s, the first ``n - 1`` planned in order as
+    hard rows (a controller's approved flights)."""
+    rng = np.random.default_rng(seed)
+    hub = (size // 2, size // 2, 0)
+    uavs = []
+    for k in range(n):
+        delivery = (int(rng.integers(0, size)), int(rng.integers(0, size)), int(rng.integers(0, 3)))
+        uavs.append(
+            b.uav(
+                f"u{k}", hub=hub, delivery=delivery if delivery != hub else (0, 0, 1),
+                t_init=float(rng.uniform(1, 12)), speed=float(rng.uniform(0.8, 2.0)),
+                radius=float(rng.uniform(0.3, 0.6)), wait=float(rng.uniform(2, 10)),
+            )
+        )  # fmt: skip
+    s = parse_scenario(b.scenario(uavs, shape=(size, size, 3), safety_buffer=0.3))
+    space = search_space(s)
+    index = TrafficIndex(s.fleet.radius, s.safety_buffer)
+    options = SearchOptions(directional(), heuristic_weight=1.5)
+    for row in range(n - 1):
+        result = plan_roundtrip(s, space, row, options, plan_leg_kernel, index)
+        if result.path is not None:
+            index.insert(row, path_segments(result.path, row, s.grid.voxel_size), hard=True)
+    return s, index
+
+
+@pytest.mark.parametrize(("seed", "n", "size"), [(5, 35, 8), (10, 40, 9)])
+def test_ground_take_offs_at_a_busy_hub_match_the_reference(seed: int, n: int, size: int) -> None:
+    # the last UAV takes off from a hub the others leave every second or so: its ground
+    # start tries a take-off as each of them clears the hub, and the free departure found
+    # from one try is the answer from the later tries it covers (the kernel reuses it,
+    # sfipp_kernel's memo; the reference walks the traffic again). A reused answer off by
+    # half a second changes these searches' expansions.
+    s, index = one_busy_hub(seed, n, size)
+    fleet, row = s.fleet, n - 1
+    hub = tuple(int(v) for v in fleet.hub[row])
+    delivery = tuple(int(v) for v in fleet.delivery[row])
+    space = search_space(s)
+    options = SearchOptions(directional(), heuristic_weight=1.5)
+    for depart in (float(fleet.t_init[row]), 3.0, 8.0):
+        request = LegRequest(
+            start=hub, goal=delivery, depart=depart, speed=float(fleet.speed[row]),
+            exempt=(hub, delivery), on_ground=True, radius=float(fleet.radius[row]),
+            goal_wait=float(fleet.wait[row]),
+        )  # fmt: skip
+        kernel = plan_leg_kernel(space, request, options, index, row)
+        reference = plan_leg_reference(space, request, options, index, row)
+        assert kernel.found and kernel.status == reference.status
+        assert np.array_equal(kernel.cells, reference.cells)
+        assert np.array_equal(kernel.times, reference.times)
+        assert (kernel.expanded, kernel.conflicts) == (reference.expanded, reference.conflicts)
