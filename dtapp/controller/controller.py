@@ -345,9 +345,6 @@ def _breach(scenario: Scenario, path: UavPath, zone: NoFlyZone) -> str | None:
     return None
 
 
-__all__ = ["Controller"]
-
-
 def _check_hubs(map_scenario: Scenario, hubs: tuple[tuple[int, int, int], ...]) -> None:
     """Each hub known in advance is a free cell of the map (as a request's ``uav.hub``)."""
     shape = map_scenario.grid.shape
@@ -357,3 +354,6 @@ def _check_hubs(map_scenario: Scenario, hubs: tuple[tuple[int, int, int], ...]) 
             raise DtappError(f"--hubs: [{k}]: {list(cell)} is outside the map {list(shape)}")
         if mask[cell]:
             raise DtappError(f"--hubs: [{k}]: {list(cell)} is inside an obstacle")
+
+
+__all__ = ["Controller"]
