@@ -45,6 +45,9 @@ ROOT = Path(__file__).resolve().parent
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", required=True)
+    parser.add_argument(
+        "--render", action="store_true", help="only write OUT/README.md again from OUT/serve.json"
+    )
     parser.add_argument("--users", type=int, default=32)
     parser.add_argument("--seconds", type=int, default=120)
     parser.add_argument("--batch-window", type=float, default=0.2)
@@ -73,6 +76,9 @@ def main() -> int:
     )
     args = parser.parse_args()
     out = Path(args.out)
+    if args.render:
+        (out / "README.md").write_text(_table(json.loads((out / "serve.json").read_text())))
+        return 0
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
@@ -186,10 +192,11 @@ def _table(r: dict[str, Any]) -> str:
         f"before {tuple(round(x, 2) for x in r['load_before'])}, after "
         f"{tuple(round(x, 2) for x in r['load_after'])}\n"
         f"- {r['settings']['users']} locust users with {r['settings']['operators']} operator "
-        f"tokens, no pause between calls, {r['settings']['seconds']} s, batch window "
+        f"tokens, {_load(r['settings'])}, {r['settings']['seconds']} s, batch window "
         f"{r['settings']['batch_window']} s, leg-search cap "
-        f"{r['settings']['max_expansions'] or 'the default'}, wall clock, the city map with 8 "
-        "hubs\n\n"
+        f"{r['settings']['max_expansions'] or 'the service default (30000)'}, wall clock, "
+        f"the city map with 8 hubs{' known in advance' if r['settings'].get('hubs') else ''}"
+        f"; the service was ready {r['startup_s']:.1f} s after it was launched\n\n"
         "| decisions | decisions/s (goal >= 20) | p50 / p95 / max latency (s) (goal p95 <= 1) "
         "| failed calls | accepted | rejected | airspace valid |\n"
         "|---|---|---|---|---|---|---|\n"
@@ -197,6 +204,12 @@ def _table(r: dict[str, Any]) -> str:
         f" / {lat['max']:.2f} | {r['failures']} | {r['accepted']} | {r['rejected']} | "
         f"{r['valid']} |\n"
     )
+
+
+def _load(settings: dict[str, Any]) -> str:
+    if settings.get("rate"):
+        return f"offering {settings['rate']:g} calls/s together (each on a Poisson schedule)"
+    return "no pause between calls"
 
 
 def _free_port() -> int:
