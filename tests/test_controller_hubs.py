@@ -107,3 +107,26 @@ def test_a_hubs_file_reads_as_cells(tmp_path: Path) -> None:
     path.write_text(json.dumps([list(h) for h in HUBS]))
     assert hubs_from_file(str(path)) == HUBS
     assert hubs_from_file(None) == ()
+
+
+@pytest.mark.parametrize("command", ["replay", "serve"])
+def test_a_hub_off_the_map_leaves_no_database_or_output_behind(
+    tmp_path: Path, command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from dtapp.cli import main
+    from dtapp.formats import scenario_to_json
+
+    the_map = tmp_path / "map.json"
+    the_map.write_text(json.dumps(scenario_to_json(_map())))
+    hubs = tmp_path / "hubs.json"
+    hubs.write_text("[[0, 0, 0], [5, 5, 0]]")
+    events = tmp_path / "day.jsonl"
+    events.write_text('{"format": "dtapp-events/1"}\n')
+    argv = {
+        "replay": ["replay", str(the_map), str(events), "--out", str(tmp_path / "out")],
+        "serve": ["serve", str(the_map), "--db", str(tmp_path / "db.sqlite"), "--no-auth"],
+    }[command]
+    assert main([*argv, "--hubs", str(hubs), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err == "dtapp: error: --hubs: [1]: [5, 5, 0] is inside an obstacle\n"
+    assert not (tmp_path / "out").exists() and not (tmp_path / "db.sqlite").exists()

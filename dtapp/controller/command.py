@@ -104,6 +104,7 @@ def hubs_from_file(path: str | None) -> tuple[tuple[int, int, int], ...]:
 
 def run(args: argparse.Namespace) -> int:
     from dtapp.controller.config import ControllerConfig
+    from dtapp.controller.controller import check_hubs
     from dtapp.controller.replay import replay
     from dtapp.errors import DtappError
     from dtapp.formats import load_scenario
@@ -126,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as err:
         raise DtappError(str(err)) from None
+    check_hubs(map_scenario, config.hubs)  # before the output folder is made
     return _report(
         args,
         lambda progress: replay(map_scenario, open_events(events_file), args.out, config, progress),

@@ -61,7 +61,7 @@ class Controller:
             raise EventsError("map: uavs must be empty (the requests come in the stream)")
         self.config = config or ControllerConfig()
         self.map = map_scenario
-        _check_hubs(map_scenario, self.config.hubs)
+        check_hubs(map_scenario, self.config.hubs)
         self.ctx = PlanningContext(
             map_scenario, self.config.plan, self.config.max_expansions, parts, self.config.hubs
         )
@@ -345,7 +345,7 @@ def _breach(scenario: Scenario, path: UavPath, zone: NoFlyZone) -> str | None:
     return None
 
 
-def _check_hubs(map_scenario: Scenario, hubs: tuple[tuple[int, int, int], ...]) -> None:
+def check_hubs(map_scenario: Scenario, hubs: tuple[tuple[int, int, int], ...]) -> None:
     """Each hub known in advance is a free cell of the map (as a request's ``uav.hub``)."""
     shape = map_scenario.grid.shape
     mask = map_scenario.obstacle_mask

@@ -78,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
     import uvicorn
 
     from dtapp.controller.config import ControllerConfig
+    from dtapp.controller.controller import check_hubs
     from dtapp.errors import DtappError
     from dtapp.formats import load_scenario
 
@@ -108,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as err:
         raise DtappError(str(err)) from None
+    check_hubs(map_scenario, config.hubs)  # before the database is made with them
     store = Store(args.db)
     prepare(store, args.db, map_scenario, config, args.clock)
     engine = Engine(map_scenario, config, store, args.clock, Faults.from_env())
