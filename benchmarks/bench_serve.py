@@ -3,17 +3,20 @@ judged against the service's goals.
 
 The map and the request pool come from ``dtapp generate day`` (the city of the paper's
 Experiment 4, 8 hubs, requests filed 1-15 minutes ahead). The service runs as its own
-process on a fresh SQLite file, with the wall clock and its default batch window; ``--users``
-locust users (default 32) file operations with no pause between calls
-(``benchmarks/locustfile_serve.py``) for ``--seconds``. Then the final airspace is checked
-with ``dtapp validate``. Goals on the 2-core machine: at least 20 decisions/s sustained, p95
-latency at most 1 s, every answer valid.
+process on a fresh SQLite file, with the wall clock, its default batch window and cap, and
+the pool's hubs known in advance (``--no-hubs``: found as their first requests come);
+``--users`` locust users (default 32) file operations for ``--seconds``, with no pause
+between calls or, with ``--rate R``, offering R calls/s together, each user on a Poisson
+schedule of its own (``benchmarks/locustfile_serve.py``). Then the final airspace is
+checked with ``dtapp validate``. Goals on the 2-core machine: at least 20 decisions/s
+sustained, p95 latency at most 1 s, every answer valid. ``--keep DIR`` copies the server's
+database (for an in-process replay of its batches), map, pool and log.
 
 Writes ``OUT/serve.json`` (every figure, the machine, the date, the load) and
 ``OUT/README.md``; needs ``pip install -e .[bench]`` (locust).
 
     python benchmarks/bench_serve.py --out benchmarks/results/DATE-serve [--users 32]
-        [--seconds 120] [--batch-window 0.2]
+        [--seconds 120] [--batch-window 0.2] [--rate R] [--max-expansions N] [--keep DIR]
 """
 
 from __future__ import annotations
