@@ -390,6 +390,31 @@ def test_a_database_refuses_other_settings(tmp_path: Path, flags: list[str], mes
     assert message in done.stderr and done.stderr.count("\n") == 1, done.stderr
 
 
+def test_a_database_refuses_other_hubs(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from dtapp import parse_scenario
+    from dtapp.controller import ControllerConfig
+    from dtapp.service.setup import prepare
+    from dtapp.service.store import Store
+    from tests.service_server import tiny_map
+
+    server = Server(tmp_path)
+    store = Store(server.db)
+    config = ControllerConfig(batch_window=0.0, hubs=((0, 3, 0),))
+    prepare(store, server.db, parse_scenario(tiny_map()), config, "manual")
+    store.close()
+    hubs = tmp_path / "hubs.json"
+    hubs.write_text("[[0, 3, 0], [11, 7, 0]]")
+    argv = [sys.executable, "-m", "dtapp.cli", "serve", str(server.map_file), "--db",
+            str(server.db), "--no-auth", "--clock", "manual", "--hubs", str(hubs),
+            "--max-expansions", "100000"]  # fmt: skip
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert "made with other planner settings (hubs: [[0, 3, 0]] then" in done.stderr, done.stderr
+
+
 def test_the_wall_clock(tmp_path: Path) -> None:
     server = Server(tmp_path, clock="wall").start()
     try:
