@@ -29,6 +29,15 @@ the 8-hub city day's first 1,500 requests, 20,000 decided every request as 50,00
 a fifth fewer expansions."""
 
 
+def window_expansions(max_expansions: int) -> int:
+    """The cap of each take-off window's try: :data:`WINDOW_EXPANSIONS`, and at most a third
+    of the full search's cap, so that the three tries that may come before the full search
+    cost no more than it can (the service's cap of 30,000 gives 10,000; the replay's 100,000
+    keeps 20,000). Of 781 take-off window tries that found a path in two service runs, 5 took
+    more than 10,000 expansions; 86 others stopped at 20,000, a sixth of the planning time."""
+    return max(1, min(WINDOW_EXPANSIONS, max_expansions // 3))
+
+
 class PlanningContext:
     """The static side of the controller's planning (see the module docstring)."""
 
@@ -49,7 +58,7 @@ class PlanningContext:
         self._options = replace(
             search_options(config, parts),
             max_expansions=max_expansions,
-            window_expansions=min(max_expansions, WINDOW_EXPANSIONS),
+            window_expansions=window_expansions(max_expansions),
         )
         self._mask = map_scenario.obstacle_mask
         self._space: SearchSpace | None = None
