@@ -115,13 +115,12 @@ def main() -> int:
             _wait(url, server)
             startup = time.monotonic() - launched
             load_before = os.getloadavg()
-            spawn = float(args.users)
             env = {**os.environ, "DTAPP_POOL": str(pool),
                    "DTAPP_TOKENS": str(work / "operators.json"),
                    "DTAPP_USER_RATE": str(args.rate / args.users)}  # fmt: skip
             subprocess.run(
                 ["locust", "-f", str(ROOT / "locustfile_serve.py"), "--headless",
-                 "-u", str(args.users), "-r", str(spawn), "-t", f"{args.seconds}s",
+                 "-u", str(args.users), "-r", str(args.users), "-t", f"{args.seconds}s",
                  "--host", url, "--csv", str(work / "locust"), "--only-summary",
                  "--stop-timeout", "30"],
                 env=env, check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
