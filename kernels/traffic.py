@@ -248,12 +248,19 @@ class TrafficIndex:
             p1=np.concatenate([p.p1 for p in parts]),
         )
 
-    def near(self, point: NDArray[np.float64], reach: float, after: float = -math.inf) -> Segments:
+    def near(
+        self,
+        point: NDArray[np.float64],
+        reach: float,
+        after: float = -math.inf,
+        before: float = math.inf,
+    ) -> Segments:
         """The living segments whose horizontal box comes within ``reach`` of ``point``
-        (metres) at any time, and which end at or after ``after`` (s), as inserted, in pool
-        order: those listed in the grid cells that ``point``'s square of half-side ``reach``
-        covers, over every time bucket in use from ``after``'s on (so possibly a few more:
-        a segment is listed in the bucket of its end, so none that ends later is missed)."""
+        (metres) at any time, which end at or after ``after`` and begin at or before
+        ``before`` (s), as inserted, in pool order: those listed in the grid cells that
+        ``point``'s square of half-side ``reach`` covers, over every time bucket in use from
+        ``after``'s to ``before``'s (so possibly a few more: a segment is listed in every
+        bucket its span covers, so none that ends later or begins earlier is missed)."""
         g = self.grid
         x, y = float(point[0]), float(point[1])
         cells = np.clip(
@@ -264,6 +271,8 @@ class TrafficIndex:
         first, last = self._buckets
         if math.isfinite(after):
             first = max(first, int(np.clip(math.floor(after / g.bucket), -CELL_LIMIT, CELL_LIMIT)))
+        if math.isfinite(before):
+            last = min(last, int(np.clip(math.floor(before / g.bucket), -CELL_LIMIT, CELL_LIMIT)))
         x_lo, y_lo, x_hi, y_hi = (int(c) for c in cells)
         gather = _kernels().gather
         while True:

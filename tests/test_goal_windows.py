@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from dtapp.kernels.conflicts import Segments
@@ -201,3 +203,37 @@ def test_blocks_from_the_index_read_only_what_can_still_block_and_agree_after_de
         for t in np.linspace(earliest, 80.0, 800):
             assert first_clear(read, float(t)) == first_clear(whole, float(t)), (depart, t)
     assert fewer > 0  # the departure did leave traffic out
+
+
+def test_blocks_up_to_the_latest_arrival_agree_and_later_ones_are_left_out() -> None:
+    # with a deadline (or an endurance limit), goal_blocks reads only the segments that
+    # begin before it plus the handover: every first clear instant up to it is the same as
+    # with all the traffic, one past it stays past it, and later blocks are gone
+    radius, rows = random_traffic(seed=9, count=90, box=(3.0, 9.0))
+    index = TrafficIndex(radius, 0.5)
+    store = SoftObstacles(radius, 0.5)
+    for uav in range(1, 8):
+        mine = segments_of([r for r in rows if r[0] == uav])  # type: ignore[arg-type]
+        index.insert(uav, mine)
+        store.insert(uav, mine)
+    base = LegRequest(
+        start=(0, 0, 3), goal=(3, 3, 3), depart=0.0, speed=2.0, exempt=(), goal_wait=2.0,
+        radius=0.7,
+    )  # fmt: skip
+    whole = goal_blocks(index, 2.0, base, 0)
+    earliest = approach_distance(base, 2.0) / base.speed
+    cut = 0
+    for limit in np.arange(8.0, 44.0, 0.7).tolist():
+        for request in (
+            replace(base, latest_arrival=limit),
+            replace(base, latest_arrival_endurance=limit),
+        ):
+            for soft in (index, store):
+                read = goal_blocks(soft, 2.0, request, 0)
+                assert np.all(read[:, 0] <= limit + 2.0 + 1.0)
+                cut += int(read[-1, 1] < whole[-1, 1])
+                for t in np.linspace(earliest, limit, 400):
+                    want = first_clear(whole, float(t))
+                    got = first_clear(read, float(t))
+                    assert got == want or (want > limit and got > limit), (limit, t)
+    assert cut > 0  # the limits did leave traffic out

@@ -22,10 +22,11 @@ import heapq
 import numpy as np
 from numpy.typing import NDArray
 
+from dtapp.kernels.box_overlap import meets_boxes_kernel
 from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.traffic import TrafficIndex
 from dtapp.model import Fleet, UavPath
-from dtapp.segments import boxes, meets_boxes, path_segments
+from dtapp.segments import boxes, path_segments
 
 INITIAL_CAPACITY = 512
 COLUMNS = (
@@ -134,7 +135,7 @@ class LiveTraffic:
         slots = sorted(self._segments)
         if near is not None:
             box = self._box
-            hit = meets_boxes(box[:, 0:3], box[:, 3:6], box[:, 6], box[:, 7], near)
+            hit = meets_boxes_kernel(box[:, 0:3], box[:, 3:6], box[:, 6], box[:, 7], near)
             slots = [s for s in slots if hit[s]]
         parts = [self._segments[s] for s in slots if len(self._segments[s])]
         if not parts:
@@ -146,7 +147,7 @@ class LiveTraffic:
         p1 = np.concatenate([p.p1 for p in parts])
         keep = t1 > after
         if near is not None:
-            keep &= meets_boxes(np.minimum(p0, p1), np.maximum(p0, p1), t0, t1, near)
+            keep &= meets_boxes_kernel(np.minimum(p0, p1), np.maximum(p0, p1), t0, t1, near)
         return Segments(uav[keep], t0[keep], t1[keep], p0[keep], p1[keep])
 
     def _grow(self) -> None:

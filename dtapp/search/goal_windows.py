@@ -172,17 +172,33 @@ def goal_blocks(
     soft: TrafficIndex | SoftObstacles, voxel_size: float, request: LegRequest, self_row: int
 ) -> NDArray[np.float64]:
     """:func:`blocked_arrivals` at ``request.goal`` among the paths of ``soft`` (either
-    store; from a :class:`TrafficIndex`, only the segments that come near the goal and end
-    after ``request.depart`` less :data:`PAST_MARGIN`).
+    store; from a :class:`TrafficIndex`, only the segments that come near the goal, end
+    after ``request.depart`` less :data:`PAST_MARGIN` and begin before the latest arrival
+    (deadline or endurance) plus the handover and :data:`PAST_MARGIN`).
 
-    Exact for every arrival at or after ``request.depart`` plus the straight flight to the
-    goal, the earliest any leg from that departure (or a later one) can arrive, which is all
-    its users ask about: a segment that ends at ``t1`` blocks arrivals until ``t1`` plus the
-    approach's flight at most (:func:`_approach_end`), so one that ends before the
-    departure blocks nothing from that instant on."""
+    Exact for every arrival from ``request.depart`` plus the straight flight to the goal,
+    the earliest any leg from that departure (or a later one) can arrive, up to the latest
+    arrival the leg allows, which is all its users ask about: a segment that ends at
+    ``t1`` blocks arrivals until ``t1`` plus the approach's flight at most
+    (:func:`_approach_end`), so one that ends before the departure blocks nothing from that
+    instant on; one that begins at ``t0`` blocks arrivals from ``t0`` less the handover on,
+    so one that begins after the deadline's handover blocks none the leg may take. Later
+    blocks are left out: a busy day's traffic runs many minutes past a request's deadline
+    (at the city's hubs, 7 minutes of it took a call from 2.2 to 3.3 ms). Beyond the
+    deadline the first clear instant (:func:`first_clear`) may then come earlier than with
+    every segment, never at or before the deadline, so it stays a lower bound and a leg
+    search that orders by it stays complete."""
     point = np.asarray(request.goal, np.float64) * voxel_size
+    latest = min(request.latest_arrival, request.latest_arrival_endurance)
+    before = latest + max(request.goal_wait, 0.0) + PAST_MARGIN
+    near = nearby_traffic(
+        soft, point, request.radius + 1.0, after=request.depart - PAST_MARGIN, before=before
+    )
+    if math.isfinite(before):  # the index's buckets hold a few more; both stores agree
+        k = near.t0 <= before
+        near = Segments(near.uav[k], near.t0[k], near.t1[k], near.p0[k], near.p1[k])
     return blocked_arrivals(
-        nearby_traffic(soft, point, request.radius + 1.0, after=request.depart - PAST_MARGIN),
+        near,
         soft.radius,
         soft.safety_buffer,
         request.radius,
@@ -199,13 +215,14 @@ def nearby_traffic(
     point: NDArray[np.float64],
     reach: float,
     after: float = -math.inf,
+    before: float = math.inf,
 ) -> Segments:
     """The segments of ``soft`` that may come within ``reach`` plus any UAV's conflict
     distance of ``point`` (metres): from a :class:`TrafficIndex`, those its grid lists
-    near the point and that end at or after ``after`` (:meth:`TrafficIndex.near`); from a
-    :class:`SoftObstacles` store, all."""
+    near the point that end at or after ``after`` and begin at or before ``before``
+    (:meth:`TrafficIndex.near`); from a :class:`SoftObstacles` store, all."""
     if isinstance(soft, TrafficIndex):
-        return soft.near(point, reach + soft.max_radius + soft.safety_buffer, after)
+        return soft.near(point, reach + soft.max_radius + soft.safety_buffer, after, before)
     return Segments(soft.uav, soft.t0, soft.t1, soft.p0, soft.p1)
 
 
