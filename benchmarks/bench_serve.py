@@ -40,6 +40,7 @@ import httpx
 
 sys.path.insert(0, os.fspath(Path(__file__).resolve().parent.parent))
 from benchmarks.bench_day import dtapp_ok, machine_name, run_dtapp
+from dtapp.service.command import MAX_EXPANSIONS
 
 GOALS = {"decisions_per_s": 20.0, "p95_s": 1.0}
 ROOT = Path(__file__).resolve().parent
@@ -154,6 +155,7 @@ def main() -> int:
         ).stdout.strip(),
         "load_before": load_before,
         "startup_s": startup,
+        "cap": args.max_expansions or MAX_EXPANSIONS,
         "load_after": os.getloadavg(),
         "settings": vars(args),
         "goals": GOALS,
@@ -188,6 +190,8 @@ def _stats(path: Path) -> dict[str, float]:
 
 def _table(r: dict[str, Any]) -> str:
     lat = r["latency_s"]
+    # runs recorded before "cap" was stored ran the service's default of the time, 30,000
+    cap = r.get("cap") or r["settings"]["max_expansions"] or 30000
     return (
         "# dtapp serve under load\n\n"
         f"- Date: {r['date']}; machine: {r['machine']}; commit {r['commit']}; load average "
@@ -196,7 +200,7 @@ def _table(r: dict[str, Any]) -> str:
         f"- {r['settings']['users']} locust users with {r['settings']['operators']} operator "
         f"tokens, {_load(r['settings'])}, {r['settings']['seconds']} s, batch window "
         f"{r['settings']['batch_window']} s, leg-search cap "
-        f"{r['settings']['max_expansions'] or 'the service default (30000)'}, wall clock, "
+        f"{cap}, wall clock, "
         f"the city map with 8 hubs{' known in advance' if r['settings'].get('hubs') else ''}"
         f"; the service was ready {r['startup_s']:.1f} s after it was launched\n\n"
         "| decisions | decisions/s (goal >= 20) | p50 / p95 / max latency (s) (goal p95 <= 1) "

@@ -417,7 +417,9 @@ def test_the_approved_segments_a_batch_index_leaves_out_meet_none_of_its_paths()
     assert planned_pairs(kept) == pairs
 
 
-@pytest.mark.parametrize(("cap", "window"), [(100_000, 20_000), (30_000, 10_000), (2, 1)])
+@pytest.mark.parametrize(
+    ("cap", "window"), [(100_000, 20_000), (30_000, 10_000), (5_000, 1_666), (2, 1)]
+)
 def test_window_tries_take_at_most_a_third_of_the_full_searchs_cap(cap: int, window: int) -> None:
     controller = Controller(_map(), ControllerConfig(max_expansions=cap))
     options = controller.ctx.options(np.empty((0, 3), np.int64))

@@ -21,13 +21,15 @@ DEFAULT_WINDOW = 0.2
 decided as one batch."""
 
 
-MAX_EXPANSIONS = 30_000
-"""The service's default cap of a leg search (``dtapp replay``'s is 100,000). On the load
-benchmark's city (docs/service.md, "Under load"; 2-core AMD EPYC), a search stopped at
-100,000 expansions in the traffic next to a busy hub took 0.9-3.7 s, beyond the service's
-latency goal of 1 s for a whole call; of the 24 searches in 2,348 that went past 30,000
-expansions, 14 stopped at the cap and 8 found a path. Stopped at 30,000, the searches took
-0.2-0.9 s."""
+MAX_EXPANSIONS = 5_000
+"""The service's default cap of a leg search (``dtapp replay``'s is 100,000). A call has a
+latency goal of 1 s, and a batch of 32 calls shares it. On the load benchmark's city
+(docs/service.md, "Under load"; 2-core AMD EPYC), the searches that went on past 5,000
+expansions were mostly those of requests rejected in the end: replaying one saturated run's
+1,632 requests in process, a cap of 5,000 accepted more of them than 30,000 did, in about
+two thirds of the time (the figures are in docs/service.md). A rejected request's tries
+cost their caps; an accepted one whose path needs a long search crowds the airspace for
+the rest."""
 KEEP_ALIVE_S = 75
 """Seconds an idle keep-alive connection stays open. uvicorn's default, 5 s, closes it while
 an operator that files every few seconds is about to send its next call on it: the call then
