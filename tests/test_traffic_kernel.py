@@ -210,6 +210,17 @@ def test_near_finds_every_segment_within_reach_as_inserted() -> None:
         assert ending <= kept <= found
         bucket = index.grid.bucket
         assert np.all(np.floor(later.t1 / bucket) >= np.floor(after / bucket))
+        # up to an instant (one of them begins then): every one of them that begins then
+        # or earlier, none after its time bucket
+        if len(later):
+            before = float(later.t0[int(rng.integers(len(later)))])
+            between = index.near(point, reach, after, before)
+            pairs = zip(between.uav, between.t0, strict=True)
+            kept_between = {(int(u), float(a)) for u, a in pairs}
+            begins = zip(later.uav, later.t0, strict=True)
+            beginning = {(int(u), float(a)) for u, a in begins if a <= before}
+            assert beginning <= kept_between <= kept
+            assert np.all(np.floor(between.t0 / bucket) <= np.floor(before / bucket))
         # only the grid's cell granularity adds more: nothing beyond a cell's diagonal
         cell = index.grid.cell
         assert found <= {

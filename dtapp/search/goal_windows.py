@@ -184,10 +184,10 @@ def goal_blocks(
     instant on; one that begins at ``t0`` blocks arrivals from ``t0`` less the handover on,
     so one that begins after the deadline's handover blocks none the leg may take. Later
     blocks are left out: a busy day's traffic runs many minutes past a request's deadline
-    (at the city's hubs, 7 minutes of it took a call from 2.2 to 3.3 ms). Beyond the
-    deadline the first clear instant (:func:`first_clear`) may then come earlier than with
-    every segment, never at or before the deadline, so it stays a lower bound and a leg
-    search that orders by it stays complete."""
+    (at the city's hubs, reading 7 minutes more of it took a call from 2.2 to 3.3 ms).
+    Beyond the deadline the first clear instant (:func:`first_clear`) may then come earlier
+    than with every segment, never at or before the deadline, so it stays a lower bound and
+    a leg search that orders by it stays complete."""
     point = np.asarray(request.goal, np.float64) * voxel_size
     latest = min(request.latest_arrival, request.latest_arrival_endurance)
     before = latest + max(request.goal_wait, 0.0) + PAST_MARGIN
