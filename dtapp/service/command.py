@@ -28,8 +28,8 @@ latency goal of 1 s, and a batch of 32 calls shares it. On the load benchmark's 
 expansions were mostly those of requests rejected in the end: replaying one saturated run's
 1,632 requests in process, a cap of 5,000 accepted more of them than 30,000 did, in about
 two thirds of the time (the figures are in docs/service.md). A rejected request's tries
-cost their caps; an accepted one whose path needs a long search crowds the airspace for
-the rest."""
+cost their caps, and a path that needs a long search is likely a long detour or wait that
+crowds the airspace of the requests after it."""
 KEEP_ALIVE_S = 75
 """Seconds an idle keep-alive connection stays open. uvicorn's default, 5 s, closes it while
 an operator that files every few seconds is about to send its next call on it: the call then
