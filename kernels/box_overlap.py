@@ -55,7 +55,7 @@ def meets_boxes_kernel(
     n = len(t0)
     hit = np.zeros(n, np.uint8)
     if n == 0 or len(others) == 0:
-        return hit.astype(np.bool_)
+        return hit.view(np.bool_)
     _kernel()(
         np.ascontiguousarray(lo, np.float64).reshape(n, 3),
         np.ascontiguousarray(hi, np.float64).reshape(n, 3),
@@ -65,4 +65,4 @@ def meets_boxes_kernel(
         len(others),
         hit,
     )
-    return hit.astype(np.bool_)
+    return hit.view(np.bool_)

@@ -259,8 +259,9 @@ class TrafficIndex:
         (metres) at any time, which end at or after ``after`` and begin at or before
         ``before`` (s), as inserted, in pool order: those listed in the grid cells that
         ``point``'s square of half-side ``reach`` covers, over every time bucket in use from
-        ``after``'s to ``before``'s (so possibly a few more: a segment is listed in every
-        bucket its span covers, so none that ends later or begins earlier is missed)."""
+        ``after``'s to ``before``'s (so possibly a few more that end before ``after``: a
+        segment is listed in every bucket its span covers, so none that ends later is
+        missed), less those that begin after ``before``."""
         g = self.grid
         x, y = float(point[0]), float(point[1])
         cells = np.clip(
@@ -284,6 +285,8 @@ class TrafficIndex:
                 break
             self._found = np.zeros(2 * found, np.int32)
         k = np.sort(self._found[:found])
+        if math.isfinite(before):
+            k = k[self.seg_f[k, 0] <= before]
         return Segments(
             uav=self.seg_i[k, 0].copy(),
             t0=self.seg_f[k, 0].copy(),

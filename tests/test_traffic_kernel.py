@@ -221,6 +221,7 @@ def test_near_finds_every_segment_within_reach_as_inserted() -> None:
             beginning = {(int(u), float(a)) for u, a in begins if a <= before}
             assert beginning <= kept_between <= kept
             assert np.all(np.floor(between.t0 / bucket) <= np.floor(before / bucket))
+            assert np.all(between.t0 <= before)
         # only the grid's cell granularity adds more: nothing beyond a cell's diagonal
         cell = index.grid.cell
         assert found <= {

@@ -194,9 +194,6 @@ def goal_blocks(
     near = nearby_traffic(
         soft, point, request.radius + 1.0, after=request.depart - PAST_MARGIN, before=before
     )
-    if math.isfinite(before):  # the index's buckets hold a few more; both stores agree
-        k = near.t0 <= before
-        near = Segments(near.uav[k], near.t0[k], near.t1[k], near.p0[k], near.p1[k])
     return blocked_arrivals(
         near,
         soft.radius,
@@ -218,12 +215,14 @@ def nearby_traffic(
     before: float = math.inf,
 ) -> Segments:
     """The segments of ``soft`` that may come within ``reach`` plus any UAV's conflict
-    distance of ``point`` (metres): from a :class:`TrafficIndex`, those its grid lists
-    near the point that end at or after ``after`` and begin at or before ``before``
-    (:meth:`TrafficIndex.near`); from a :class:`SoftObstacles` store, all."""
+    distance of ``point`` (metres) and begin at or before ``before`` (either store): from a
+    :class:`TrafficIndex`, those its grid lists near the point that end at or after
+    ``after`` (:meth:`TrafficIndex.near`); from a :class:`SoftObstacles` store, all the
+    others."""
     if isinstance(soft, TrafficIndex):
         return soft.near(point, reach + soft.max_radius + soft.safety_buffer, after, before)
-    return Segments(soft.uav, soft.t0, soft.t1, soft.p0, soft.p1)
+    k = soft.t0 <= before
+    return Segments(soft.uav[k], soft.t0[k], soft.t1[k], soft.p0[k], soft.p1[k])
 
 
 def approach_distance(request: LegRequest, voxel_size: float) -> float:
