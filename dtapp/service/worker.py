@@ -5,6 +5,13 @@ Operation requests that arrive within ``window`` wall seconds of the first one w
 decided as one batch (the repair settles them together); any other call ends the batch, so
 that no call overtakes another. The HTTP handlers put a job on the queue and wait for its
 future.
+
+The window is counted from the instant its first call *arrived*, not from when the worker
+takes it up: a batch closes ``window`` seconds after its first call arrived, or as soon as
+the worker is free if that is later, and holds the operation calls received by then. Calls
+that queued while the worker planned the previous batch have waited long enough already;
+waiting a window more would only add to their latency and idle the planner (at 12 calls a
+second, counting from the pick-up cost a fifth of a window per batch, 44 s in a 120 s run).
 """
 
 from __future__ import annotations
@@ -31,6 +38,8 @@ class Job:
     run: Callable[[Engine], Answer] | None = None
     call: OperationCall | None = None
     future: Future[Answer] = field(default_factory=Future)
+    received: float = field(default_factory=time.monotonic)
+    """When the call arrived (``time.monotonic``)."""
 
 
 class PlanningWorker:
@@ -62,14 +71,14 @@ class PlanningWorker:
                 self._one(job)
                 continue
             batch = [job]
-            deadline = time.monotonic() + self.window
+            close = max(job.received + self.window, time.monotonic())
             while True:
-                left = deadline - time.monotonic()
+                left = close - time.monotonic()
                 try:
                     nxt = self.queue.get(timeout=left) if left > 0 else self.queue.get_nowait()
                 except queue.Empty:
                     break
-                if nxt is not None and nxt.call is not None:
+                if nxt is not None and nxt.call is not None and nxt.received <= close:
                     batch.append(nxt)
                     continue
                 later.append(nxt)
