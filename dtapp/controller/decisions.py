@@ -7,6 +7,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Literal
 
+import numpy as np
+
 from dtapp.formats import jsontext
 from dtapp.model import UavPath
 
@@ -50,10 +52,10 @@ class Decision:
 
 def path_rows(path: UavPath) -> list[list[float | int]]:
     """The path as ``[x, y, z, t]`` rows (full double precision)."""
-    return [
-        [int(c[0]), int(c[1]), int(c[2]), float(t)]
-        for c, t in zip(path.cells.tolist(), path.times.tolist(), strict=True)
-    ]
+    # tolist() gives Python ints and floats already
+    cells: list[list[int]] = np.asarray(path.cells, np.int64).tolist()
+    times: list[float] = np.asarray(path.times, np.float64).tolist()
+    return [[*c, t] for c, t in zip(cells, times, strict=True)]
 
 
 def without_timing(line: str) -> str:

@@ -187,14 +187,15 @@ class Engine:
             fresh.append((k, call, event))
         if fresh:
             decisions = self.controller.submit_batch([event for _, _, event in fresh])
-            by_id = {d.id: d.to_json() for d in decisions}
+            logged = [d.to_json() for d in decisions]
+            by_id = {row["id"]: row for row in logged}
             self.faults.hit("before-commit")
             batch = self.batch + 1
             with self.store.transaction() as db:
                 for _, call, event in fresh:
                     Store.add_input(db, batch, "request", call.id, event, True)
-                for d in decisions:
-                    Store.add_decision(db, batch, d.to_json())
+                for row in logged:
+                    Store.add_decision(db, batch, row)
                 for _, call, _ in fresh:
                     row = answers.decided(
                         call.id, call.operator, call.request_id, call.body, by_id[call.id]
