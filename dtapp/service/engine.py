@@ -194,8 +194,8 @@ class Engine:
             with self.store.transaction() as db:
                 for _, call, event in fresh:
                     Store.add_input(db, batch, "request", call.id, event, True)
-                for row in logged:
-                    Store.add_decision(db, batch, row)
+                for entry in logged:
+                    Store.add_decision(db, batch, entry)
                 for _, call, _ in fresh:
                     row = answers.decided(
                         call.id, call.operator, call.request_id, call.body, by_id[call.id]
