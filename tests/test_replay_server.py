@@ -55,10 +55,10 @@ def test_a_stream_through_the_server_decides_as_the_replay_in_process(
     hubs = tmp_path / "hubs.json"
     hubs.write_text("[[0, 3, 0], [11, 7, 0]]")
     local = tmp_path / "local"
-    # the service's own cap, as its docs tell a replay to take
+    # the service's own cap and initial plan, as its docs tell a replay to take
     assert main(["replay", str(the_map), str(events), "--out", str(local),
                  "--batch-window", "0", "--hubs", str(hubs), "--max-expansions", "5000",
-                 "--quiet"]) == 0  # fmt: skip
+                 "--initial-plan", "by-hub", "--quiet"]) == 0  # fmt: skip
     server = Server(tmp_path, extra=("--hubs", str(hubs))).start()
     try:
         remote = tmp_path / "remote"

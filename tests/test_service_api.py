@@ -365,6 +365,7 @@ def test_the_server_refuses_to_start_without_tokens(tmp_path: Path) -> None:
     ("flags", "message"),
     [
         (["--max-expansions", "777"], "made with other planner settings (max_expansions: 100000"),
+        (["--initial-plan", "sequential"], "other planner settings (initial: 'by-hub' then"),
         (["--clock", "wall"], "made with --clock manual"),
     ],
 )
@@ -380,8 +381,8 @@ def test_a_database_refuses_other_settings(tmp_path: Path, flags: list[str], mes
 
     server = Server(tmp_path)
     store = Store(server.db)
-    prepare(store, server.db, parse_scenario(tiny_map()), ControllerConfig(batch_window=0.0),
-            "manual")  # fmt: skip
+    config = ControllerConfig(batch_window=0.0, initial="by-hub")  # the service's plan
+    prepare(store, server.db, parse_scenario(tiny_map()), config, "manual")
     store.close()
     argv = [sys.executable, "-m", "dtapp.cli", "serve", str(server.map_file), "--db",
             str(server.db), "--no-auth", "--clock", "manual", *flags]  # fmt: skip
@@ -402,7 +403,7 @@ def test_a_database_refuses_other_hubs(tmp_path: Path) -> None:
 
     server = Server(tmp_path)
     store = Store(server.db)
-    config = ControllerConfig(batch_window=0.0, hubs=((0, 3, 0),))
+    config = ControllerConfig(batch_window=0.0, initial="by-hub", hubs=((0, 3, 0),))
     prepare(store, server.db, parse_scenario(tiny_map()), config, "manual")
     store.close()
     hubs = tmp_path / "hubs.json"

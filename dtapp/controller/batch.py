@@ -26,6 +26,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -44,7 +45,11 @@ from dtapp.solve.repair import repair
 from dtapp.solve.run import Run, Silent
 
 from .context import PlanningContext
+from .initial import plan_by_hub
 from .traffic import LiveTraffic
+
+if TYPE_CHECKING:
+    from .helper import PlanningHelper
 
 UNSETTLED = "no conflict-free path was found against the approved flights and its batch"
 BLOCKED = (
@@ -67,33 +72,52 @@ class BatchResult:
     expanded: int
 
 
-def plan_batch(ctx: PlanningContext, live: LiveTraffic, new: list[Fleet], d: float) -> BatchResult:
-    """Plan the one-row fleets ``new`` at decision time ``d`` against the approved flights
-    of ``live``; the accepted ones keep their slots (their paths approved in ``live``), the
-    others' slots are freed."""
+def batch_run(ctx: PlanningContext, live: LiveTraffic, slots: list[int], hubs: np.ndarray) -> Run:
+    """The run that plans the new UAVs in ``slots`` of ``live`` against its approved
+    flights, with the landmark fields of ``hubs`` (every hub seen so far)."""
     config = ctx.config
-    fixed_paths = dict(live.paths)
-    slots = [live.take(uav, max(float(uav.t_init[0]), d)) for uav in new]
     fleet = live.fleet()
     scenario = ctx.scenario(fleet)
-    run = Run(
+    return Run(
         scenario=scenario,
         config=config,
         leg_planner=ctx.leg_planner,
-        options=ctx.options(fleet.hub[slots]),
+        options=ctx.options(hubs),
         rng=np.random.default_rng(config.seed),
         started=time.perf_counter(),
         soft=live.index,
         space=ctx.space(scenario),
         order=_order(fleet, slots, config.priority),
     )
+
+
+def plan_batch(
+    ctx: PlanningContext,
+    live: LiveTraffic,
+    new: list[Fleet],
+    d: float,
+    initial_plan: str = "sequential",
+    helper: PlanningHelper | None = None,
+) -> BatchResult:
+    """Plan the one-row fleets ``new`` at decision time ``d`` against the approved flights
+    of ``live``; the accepted ones keep their slots (their paths approved in ``live``), the
+    others' slots are freed. ``initial_plan``: the initial plan, in order or by hub
+    (:mod:`dtapp.controller.initial`, with ``helper`` planning some hubs' groups)."""
+    config = ctx.config
+    fixed_paths = dict(live.paths)
+    slots = [live.take(uav, max(float(uav.t_init[0]), d)) for uav in new]
+    run = batch_run(ctx, live, slots, live.hub[slots])
+    fleet, scenario = run.scenario.fleet, run.scenario
     for row in run.order:
         deadline = float(fleet.deadline[row])
         if not math.isnan(deadline) and deadline <= float(fleet.t_init[row]):
             run.rejected[row] = TOO_LATE
     _reject_blocked(run, slots)
     _reject_clashes(ctx, run, slots, new)
-    run.plan_in_order(Silent(), hard=config.solver == "pp")
+    if initial_plan == "by-hub":
+        plan_by_hub(run, config.solver == "pp", ctx, slots, helper)
+    else:
+        run.plan_in_order(Silent(), hard=config.solver == "pp")
     vs = scenario.grid.voxel_size
     index = _index(run, live, d, vs)
     pairs = index.pairs()

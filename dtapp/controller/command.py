@@ -50,11 +50,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def add_controller_flags(
-    parser: argparse.ArgumentParser, time_limit_help: str, max_expansions: int | None = None
+    parser: argparse.ArgumentParser,
+    time_limit_help: str,
+    max_expansions: int | None = None,
+    initial_plan: str | None = None,
 ) -> None:
     """The batch planner's flags, with the controller's defaults (``dtapp replay`` and
-    ``dtapp serve``); ``max_expansions``: another default of the leg search's cap."""
-    from dtapp.controller.config import ControllerConfig
+    ``dtapp serve``); ``max_expansions`` and ``initial_plan``: other defaults."""
+    from dtapp.controller.config import INITIAL_PLANS, ControllerConfig
+
+    initial = ControllerConfig.initial if initial_plan is None else initial_plan
+    parser.add_argument(
+        "--initial-plan",
+        choices=INITIAL_PLANS,
+        default=initial,
+        help="a batch's initial plan: sequential (the paper's order) or by-hub (each hub's "
+        "requests apart, then merged; a second process plans some hubs) "
+        f"(default {initial})",
+    )
 
     planner = ControllerConfig().plan
     cap = ControllerConfig.max_expansions if max_expansions is None else max_expansions
@@ -123,6 +136,7 @@ def run(args: argparse.Namespace) -> int:
             batch_window=args.batch_window,
             plan=plan_config(args),
             max_expansions=args.max_expansions,
+            initial=args.initial_plan,
             hubs=hubs_from_file(args.hubs),
         )
     except ValueError as err:

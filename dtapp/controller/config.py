@@ -16,6 +16,9 @@ request's wait for its decision short against the minutes of lead an operator gi
 gathers the few requests of a busy minute so that the repair can settle them together."""
 
 
+INITIAL_PLANS = ("sequential", "by-hub")
+
+
 def _batch_planner() -> PlanConfig:
     # No wall-clock limit (decisions must not depend on the machine's speed): the repair is
     # capped in iterations and each repair search in expansions instead. A batch holds a
@@ -48,6 +51,10 @@ class ControllerConfig:
     max_expansions: int = 100_000
     """Expansions one leg search may take before the request is rejected (its search is then
     inconclusive; a deterministic bound on a decision's time)."""
+    initial: str = "sequential"
+    """The batch's initial plan: ``sequential``, the paper's (every new UAV in the batch's
+    order, against the ones before it), or ``by-hub`` (:mod:`dtapp.controller.initial`: each
+    hub's UAVs apart from the others', then merged), which a second process can share."""
     hubs: tuple[tuple[int, int, int], ...] = ()
     """Hub cells known in advance (``--hubs``): their landmark fields are computed when the
     controller starts (:meth:`~dtapp.controller.Controller.prime`), not in the batch of
@@ -61,6 +68,10 @@ class ControllerConfig:
             raise ValueError(
                 f"--solver: the controller plans batches with dtapp-iicr or pp, got "
                 f"{self.plan.solver!r}"
+            )
+        if self.initial not in INITIAL_PLANS:
+            raise ValueError(
+                f"--initial-plan: one of {', '.join(INITIAL_PLANS)}, got {self.initial!r}"
             )
         if self.max_expansions < 1:
             raise ValueError(f"--max-expansions: must be >= 1, got {self.max_expansions}")

@@ -99,6 +99,10 @@ class PlanningContext:
             self._space = search_space(scenario)
         return self._space
 
+    def hub_cells(self) -> np.ndarray:
+        """``(k, 3)`` every hub whose landmark field :meth:`options` has computed, sorted."""
+        return np.array(sorted(self._hubs), np.int64).reshape(-1, 3)
+
     def options(self, hubs: np.ndarray) -> SearchOptions:
         """The search options, with the landmark fields of every hub seen so far (when
         ``landmarks`` is on and they are few enough)."""

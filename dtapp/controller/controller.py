@@ -42,6 +42,7 @@ from .config import ControllerConfig
 from .context import PlanningContext
 from .continuation import replan
 from .decisions import Decision
+from .helper import PlanningHelper
 from .operations import Archive, MemoryArchive, Operation, Record
 from .traffic import LiveTraffic
 
@@ -56,6 +57,7 @@ class Controller:
         *,
         archive: Archive | None = None,
         parts: Parts | None = None,
+        helper: bool = False,
     ) -> None:
         if len(map_scenario.fleet):
             raise EventsError("map: uavs must be empty (the requests come in the stream)")
@@ -67,6 +69,12 @@ class Controller:
         )
         self.reader = EventReader(map_scenario)
         self.traffic = LiveTraffic(map_scenario.safety_buffer, map_scenario.grid.voxel_size)
+        self.helper: PlanningHelper | None = None
+        """With ``helper`` and the initial plan by hub (and the entry points' parts: the
+        helper loads its own), a second process plans some of each batch's hub groups
+        (:mod:`dtapp.controller.helper`); the decisions are the same without it."""
+        if helper and self.config.initial == "by-hub" and parts is None:
+            self.helper = PlanningHelper(map_scenario, self.config, self.traffic)
         self.archive: Archive = archive if archive is not None else MemoryArchive()
         self.clock = 0.0
         self.live: dict[str, Operation] = {}
@@ -78,6 +86,12 @@ class Controller:
         self.rejections: Counter[str] = Counter()
         self.batch_latency: list[float] = []
         self.batches = 0
+
+    def close(self) -> None:
+        """Stop the helper process, if any (the controller plans alone from then on)."""
+        if self.helper is not None:
+            self.helper.close()
+            self.helper = None
 
     def prime(self) -> None:
         """Compute the landmark fields of the hubs known in advance (``config.hubs``) now,
@@ -215,7 +229,14 @@ class Controller:
         """Plan the pending batch at ``d`` and answer each of its requests."""
         requests = self.pending
         started = time.perf_counter()
-        result = plan_batch(self.ctx, self.traffic, [r.uav for r in requests], d)
+        result = plan_batch(
+            self.ctx,
+            self.traffic,
+            [r.uav for r in requests],
+            d,
+            self.config.initial,
+            self.helper if self.helper is not None and self.helper.alive else None,
+        )
         latency = time.perf_counter() - started
         self.pending = []
         self.batches += 1

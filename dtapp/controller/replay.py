@@ -52,7 +52,7 @@ def replay(
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     archive = SpoolArchive(map_scenario.grid, folder)
-    controller = Controller(map_scenario, config, archive=archive)
+    controller = Controller(map_scenario, config, archive=archive, helper=True)
     started = time.perf_counter()
     controller.prime()  # in the wall time, not in the first batch's latency
     interrupted = False
@@ -83,6 +83,7 @@ def replay(
             log.flush()
             os.fsync(log.fileno())
         decided_rss = _peak_rss_mb()
+        controller.close()
         controller.ctx.release()
         scenario, solution = controller.airspace()
         write_text_atomic(folder / AIRSPACE_SCENARIO, jsontext.dumps(scenario_to_json(scenario)))
@@ -92,6 +93,7 @@ def replay(
         summary["peak_rss_before_airspace_mb"] = decided_rss
         write_text_atomic(folder / SUMMARY, jsontext.dumps(summary))
     finally:
+        controller.close()
         archive.close()
     return summary
 

@@ -18,6 +18,7 @@ until they are approved, so that the repair can settle them together.
 from __future__ import annotations
 
 import heapq
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -52,6 +53,9 @@ class LiveTraffic:
         self.paths: dict[int, UavPath] = {}
         """The approved path of each slot that has one."""
         self._segments: dict[int, Segments] = {}
+        self.journal: list[tuple[Any, ...]] | None = None
+        """When a list, every change of the table is appended to it (:func:`apply`), for a
+        copy in another process (:mod:`dtapp.controller.helper`) to make the same."""
         self._allocate(capacity)
 
     def _allocate(self, capacity: int) -> None:
@@ -75,6 +79,8 @@ class LiveTraffic:
         """A free slot for the one-row fleet ``uav`` (planned from ``t_init`` if given)."""
         if not self._free:
             self._grow()
+        if self.journal is not None:
+            self.journal.append(("take", uav, t_init))
         slot = heapq.heappop(self._free)
         self.ids[slot] = uav.ids[0]
         for column in COLUMNS:
@@ -84,12 +90,16 @@ class LiveTraffic:
         return slot
 
     def set_t_init(self, slot: int, t_init: float) -> None:
+        if self.journal is not None:
+            self.journal.append(("set_t_init", slot, t_init))
         self.t_init[slot] = t_init
 
     def put(self, slot: int, path: UavPath, indexed: bool = False) -> None:
         """``path`` as slot ``slot``'s approved path, in the traffic as a hard row: no
         later search meets it (``indexed``: the batch's planning put it in the index
         already, soft)."""
+        if self.journal is not None:
+            self.journal.append(("put", slot, path))
         segments = path_segments(path, slot, self.voxel_size)
         self.paths[slot] = path
         self._segments[slot] = segments
@@ -101,13 +111,19 @@ class LiveTraffic:
 
     def clear(self, slot: int) -> None:
         """Slot ``slot``'s path out of the traffic (the slot stays taken)."""
+        if self.journal is not None:
+            self.journal.append(("clear", slot))
         self.paths.pop(slot, None)
         self._segments.pop(slot, None)
         self._box[slot] = np.nan
         self.index.remove(slot)
 
     def free(self, slot: int) -> None:
+        if self.journal is not None:
+            self.journal.append(("free", slot))
+        journal, self.journal = self.journal, None
         self.clear(slot)
+        self.journal = journal
         self.ids[slot] = ""
         self.t_init[slot] = np.inf
         self.radius[slot] = 0.0
@@ -160,5 +176,24 @@ class LiveTraffic:
             getattr(self, name)[:n] = values
         self._free = list(range(n, 2 * n))
         self.paths, self._segments = {}, {}
+        journal, self.journal = self.journal, None  # a copy grows by itself
         for slot, path in sorted(paths.items()):
             self.put(slot, path)
+        self.journal = journal
+
+    def apply(self, change: tuple[Any, ...]) -> None:
+        """Make one change of another table's :attr:`journal` (its ``put`` as a hard row of
+        this index: the soft rows of that table's batches are not copied)."""
+        kind, *args = change
+        if kind == "take":
+            self.take(*args)
+        elif kind == "set_t_init":
+            self.set_t_init(*args)
+        elif kind == "put":
+            self.put(*args)
+        elif kind == "clear":
+            self.clear(*args)
+        elif kind == "free":
+            self.free(*args)
+        else:
+            raise ValueError(f"unknown change {kind!r}")

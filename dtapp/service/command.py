@@ -30,6 +30,12 @@ expansions were mostly those of requests rejected in the end: replaying one satu
 two thirds of the time (the figures are in docs/service.md). A rejected request's tries
 cost their caps, and a path that needs a long search is likely a long detour or wait that
 crowds the airspace of the requests after it."""
+INITIAL_PLAN = "by-hub"
+"""The service's default initial plan (``dtapp replay``'s is the paper's, ``sequential``):
+each hub's requests planned apart, a second process planning some hubs
+(:mod:`dtapp.controller.initial`), so that the service plans on two cores. Replaying a
+saturated load run's 1,760 requests in process, in its batches (2-core AMD EPYC), it took
+46.4 s with its helper against 57.1 s in order, and accepted 1,444 instead of 1,435."""
 KEEP_ALIVE_S = 75
 """Seconds an idle keep-alive connection stays open. uvicorn's default, 5 s, closes it while
 an operator that files every few seconds is about to send its next call on it: the call then
@@ -65,7 +71,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     # A wall-clock cap would make the decisions depend on the machine, and --verify-db
     # could then refuse a database its own server wrote.
     add_controller_flags(
-        parser, "wall-clock seconds per batch (default none)", max_expansions=MAX_EXPANSIONS
+        parser,
+        "wall-clock seconds per batch (default none)",
+        max_expansions=MAX_EXPANSIONS,
+        initial_plan=INITIAL_PLAN,
     )
     parser.add_argument(
         "--verify-db",
@@ -81,12 +90,13 @@ def run(args: argparse.Namespace) -> int:
 
     from dtapp.controller.config import ControllerConfig
     from dtapp.controller.controller import check_hubs
+    from dtapp.controller.warm_up import warm_up
     from dtapp.errors import DtappError
     from dtapp.formats import load_scenario
 
     from .app import create_app
     from .auth import load_tokens
-    from .engine import Engine, warm_up
+    from .engine import Engine
     from .faults import Faults
     from .setup import prepare
     from .store import Store
@@ -107,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
             batch_window=0.0,
             plan=plan_config(args),
             max_expansions=args.max_expansions,
+            initial=args.initial_plan,
             hubs=hubs_from_file(args.hubs),
         )
     except ValueError as err:
@@ -114,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
     check_hubs(map_scenario, config.hubs)  # before the database is made with them
     store = Store(args.db)
     prepare(store, args.db, map_scenario, config, args.clock)
-    engine = Engine(map_scenario, config, store, args.clock, Faults.from_env())
+    engine = Engine(map_scenario, config, store, args.clock, Faults.from_env(), helper=True)
     engine.resume(engine.rebuild(verify=args.verify_db))
     engine.controller.prime()
     warm_up(map_scenario, config)
@@ -138,5 +149,6 @@ def run(args: argparse.Namespace) -> int:
         )
     finally:
         worker.stop()
+        engine.controller.close()
         store.close()
     return EXIT_OK

@@ -16,14 +16,11 @@ from the store, so memory never runs ahead of the record.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from typing import Any
-
-import numpy as np
 
 from dtapp.config import PlanConfig
 from dtapp.controller import Controller, ControllerConfig, Decision
@@ -63,6 +60,7 @@ def settings_from_json(text: str) -> ControllerConfig:
         batch_window=data["batch_window"],
         plan=PlanConfig(**data["plan"]),
         max_expansions=data["max_expansions"],
+        initial=data.get("initial", "sequential"),
         hubs=tuple((int(x), int(y), int(z)) for x, y, z in data.get("hubs", ())),
     )
 
@@ -77,8 +75,11 @@ class Engine:
         store: Store,
         clock_mode: str,
         faults: Faults | None = None,
+        helper: bool = False,
     ) -> None:
         self.map = map_scenario
+        self.helper = helper
+        """Whether the controller plans with a helper process (the initial plan by hub)."""
         self.config = config
         self.store = store
         self.clock_mode = clock_mode
@@ -94,8 +95,10 @@ class Engine:
         # follows the flights in the air, not the number served since the start.
         if self.archive is not None:
             self.archive.close()
+        if getattr(self, "controller", None) is not None:
+            self.controller.close()
         self.archive = SpoolArchive(self.map.grid)
-        return Controller(self.map, self.config, archive=self.archive)
+        return Controller(self.map, self.config, archive=self.archive, helper=self.helper)
 
     # ------------------------------------------------------------------ start-up
 
@@ -297,26 +300,6 @@ class Engine:
 
     def operation(self, uid: str) -> OperationRow | None:
         return self.store.operation(uid)
-
-
-def warm_up(map_scenario: Scenario, config: ControllerConfig) -> None:
-    """Plan two crossing throwaway roundtrips on a throwaway controller, so that the kernels
-    are compiled (or loaded from Taichi's cache) before the service says it is ready, not
-    during an operator's first call."""
-    free = np.argwhere(~map_scenario.obstacle_mask)
-    if len(free) < 4:
-        return
-    a, b, c, d = (free[k].tolist() for k in (0, len(free) - 1, len(free) // 3, len(free) // 2))
-    controller = Controller(map_scenario, replace(config, hubs=()))  # no fields for it
-    requests = [
-        {"t": 0.0, "type": "request",
-         "uav": {"id": f"warm-up-{k}", "hub": hub, "delivery": there, "t_init": 1.0,
-                 "speed": 1.0, "radius": 0.1}}
-        for k, (hub, there) in enumerate(((a, b), (b, a), (c, d)))
-        if hub != there
-    ]  # fmt: skip
-    with contextlib.suppress(DtappError):  # an odd map: the first real call compiles
-        controller.submit_batch(requests)
 
 
 def _timeless(row: dict[str, Any]) -> dict[str, Any]:

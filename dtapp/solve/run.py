@@ -115,7 +115,11 @@ class Run:
         """The initial plan: every UAV in :attr:`order`, each against the paths before it (a
         handover clash settled before planning, a UAV past the time limit rejected). With
         ``hard`` (PP) a UAV whose best path still has a conflict is rejected."""
-        for k, row in enumerate(self.order):
+        self.plan_rows(self.order, progress, hard)
+
+    def plan_rows(self, rows: list[int], progress: Progress, hard: bool = False) -> None:
+        """:meth:`plan_in_order` over ``rows`` alone, in the order given."""
+        for k, row in enumerate(rows):
             if row in self.rejected:
                 pass
             elif self.elapsed() >= self.config.time_limit:
@@ -124,7 +128,7 @@ class Run:
                 self.soft.remove(row)
                 del self.paths[row]
                 self.rejected[row] = "no conflict-free path meets its deadline and endurance"
-            progress.initial(k + 1, len(self.order))
+            progress.initial(k + 1, len(rows))
 
     def _keep(self, row: int, result: RoundtripResult, stopped_reason: str) -> UavPath | None:
         if result.path is None:
