@@ -9,7 +9,10 @@ same traffic index (:mod:`dtapp.controller.traffic`): no leg search meets one, a
 picks only new UAVs, whose pairs are among themselves.
 
 Order: by ``t_init`` when the batch's UAVs crowd their hubs, else earliest deadline first
-(:func:`~dtapp.solve.priority.priority_order`'s ``auto`` rule, ties in arrival order).
+(:func:`~dtapp.solve.priority.priority_order`'s ``auto`` rule, ties in arrival order). The
+initial plan goes through that order (the paper's), or, with ``initial_plan="by-hub"``,
+through each hub's group apart and then merged (:mod:`dtapp.controller.initial`), so that a
+helper process can plan some of the groups.
 
 A new UAV whose delivery the approved flights block, from its earliest arrival to its
 deadline, is rejected before any search (:func:`_reject_blocked`).
