@@ -174,3 +174,14 @@ def test_the_initial_plan_is_a_setting_a_database_keeps() -> None:
     assert settings_from_json(json.dumps(older)).initial == "sequential"
     with pytest.raises(ValueError, match="--initial-plan: one of sequential, by-hub"):
         ControllerConfig(initial="random")
+
+
+def test_a_helper_still_starting_is_closed_at_once() -> None:
+    the_map = parse_scenario(b.scenario([], shape=(12, 12, 3)))
+    controller = Controller(the_map, BY_HUB, helper=True)
+    helper = controller.helper
+    assert helper is not None
+    started = time.monotonic()
+    controller.close()  # before its kernels are compiled: nothing to wait for
+    assert time.monotonic() - started < 5.0
+    assert not helper.alive and controller.helper is None

@@ -115,10 +115,12 @@ class PlanningHelper:
         return plans
 
     def close(self) -> None:
-        if self._alive:
+        """Stop the helper: it finishes its message, if it has started; one that is still
+        compiling holds nothing, and is killed at once."""
+        if self.ready():
             with contextlib.suppress(*GONE):
                 self._conn.send(("stop",))
-        self._proc.join(timeout=10)
+            self._proc.join(timeout=10)
         if self._proc.is_alive():
             self._proc.kill()
             self._proc.join(timeout=10)
