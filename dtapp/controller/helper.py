@@ -153,7 +153,12 @@ def serve(
     conn: Connection, map_scenario: Scenario, config: ControllerConfig, counters: Any
 ) -> None:
     """The helper process: a copy of the table, the batches' groups from the back."""
+    import signal
     from dataclasses import replace
+
+    # Ctrl-C reaches the terminal's whole process group: the controller handles it (a replay
+    # writes what it decided) and closes the helper
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     from .batch import batch_run
     from .context import PlanningContext
