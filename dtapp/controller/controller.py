@@ -235,7 +235,7 @@ class Controller:
             [r.uav for r in requests],
             d,
             self.config.initial,
-            self.helper if self.helper is not None and self.helper.alive else None,
+            self.helper,
         )
         latency = time.perf_counter() - started
         self.pending = []

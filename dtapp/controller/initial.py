@@ -90,15 +90,16 @@ def plan_by_hub(
     ``helper`` is given and ready, some in its process; then merged in the batch's order."""
     rows = [row for row in run.order if row not in run.rejected]
     groups = hub_groups(run.scenario.fleet, rows)
-    shared = helper is not None and len(groups) >= 2 and helper.begin(ctx, slots, groups, hard)
+    if helper is not None and not (len(groups) >= 2 and helper.begin(ctx, slots, groups, hard)):
+        helper = None  # not ready, or nothing to share: every group planned here
     plans: dict[int, GroupPlan] = {}
     while True:
-        k = helper.claim() if shared and helper is not None else len(plans)
+        k = helper.claim() if helper is not None else len(plans)
         if k is None or k >= len(groups):
             break
         plans[k] = plan_group(run, groups[k], hard)
     local = set(plans)
-    if shared and helper is not None:
+    if helper is not None:
         plans.update(helper.finish())
     for k, group in enumerate(groups):
         if k not in plans:  # the helper's, had it stopped
@@ -123,11 +124,10 @@ def _merge(
     meets an earlier one of another group (module docstring)."""
     vs = run.scenario.grid.voxel_size
     group_of = {row: k for k, group in enumerate(groups) for row in group}
-    with_path = [row for row in rows if outcomes[row].path is not None]
+    paths = {row: path for row in rows if (path := outcomes[row].path) is not None}
     again: set[int] = set()
-    if len(with_path) >= 2:
-        paths = [outcomes[row].path for row in with_path]
-        segments = fleet_segments([p for p in paths if p is not None], with_path, vs)
+    if len(paths) >= 2:
+        segments = fleet_segments(list(paths.values()), list(paths), vs)
         fleet = run.scenario.fleet
         pairs = ConflictIndex(
             segments, fleet.radius, run.scenario.safety_buffer, SEPARATION_TOL

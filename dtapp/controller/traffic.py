@@ -42,6 +42,8 @@ COLUMNS = (
     "outbound",
 )
 """The fleet columns a slot holds besides its id."""
+CHANGES = ("take", "set_t_init", "put", "clear", "free")
+"""The methods whose calls a :attr:`LiveTraffic.journal` records."""
 
 
 class LiveTraffic:
@@ -100,6 +102,9 @@ class LiveTraffic:
         already, soft)."""
         if self.journal is not None:
             self.journal.append(("put", slot, path))
+        self._put(slot, path, indexed)
+
+    def _put(self, slot: int, path: UavPath, indexed: bool = False) -> None:
         segments = path_segments(path, slot, self.voxel_size)
         self.paths[slot] = path
         self._segments[slot] = segments
@@ -113,6 +118,9 @@ class LiveTraffic:
         """Slot ``slot``'s path out of the traffic (the slot stays taken)."""
         if self.journal is not None:
             self.journal.append(("clear", slot))
+        self._clear(slot)
+
+    def _clear(self, slot: int) -> None:
         self.paths.pop(slot, None)
         self._segments.pop(slot, None)
         self._box[slot] = np.nan
@@ -121,9 +129,7 @@ class LiveTraffic:
     def free(self, slot: int) -> None:
         if self.journal is not None:
             self.journal.append(("free", slot))
-        journal, self.journal = self.journal, None
-        self.clear(slot)
-        self.journal = journal
+        self._clear(slot)
         self.ids[slot] = ""
         self.t_init[slot] = np.inf
         self.radius[slot] = 0.0
@@ -176,24 +182,13 @@ class LiveTraffic:
             getattr(self, name)[:n] = values
         self._free = list(range(n, 2 * n))
         self.paths, self._segments = {}, {}
-        journal, self.journal = self.journal, None  # a copy grows by itself
         for slot, path in sorted(paths.items()):
-            self.put(slot, path)
-        self.journal = journal
+            self._put(slot, path)  # not journaled: a copy grows by itself
 
     def apply(self, change: tuple[Any, ...]) -> None:
         """Make one change of another table's :attr:`journal` (its ``put`` as a hard row of
         this index: the soft rows of that table's batches are not copied)."""
         kind, *args = change
-        if kind == "take":
-            self.take(*args)
-        elif kind == "set_t_init":
-            self.set_t_init(*args)
-        elif kind == "put":
-            self.put(*args)
-        elif kind == "clear":
-            self.clear(*args)
-        elif kind == "free":
-            self.free(*args)
-        else:
+        if kind not in CHANGES:
             raise ValueError(f"unknown change {kind!r}")
+        getattr(self, kind)(*args)

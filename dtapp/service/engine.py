@@ -95,8 +95,6 @@ class Engine:
         # follows the flights in the air, not the number served since the start.
         if self.archive is not None:
             self.archive.close()
-        if getattr(self, "controller", None) is not None:
-            self.controller.close()
         self.archive = SpoolArchive(self.map.grid)
         return Controller(self.map, self.config, archive=self.archive, helper=self.helper)
 
@@ -107,6 +105,7 @@ class Engine:
         to apply (a journaled constraint). By default each input is taken with its logged
         decisions, without planning; ``verify`` plans every one again and checks that the
         decisions equal the log (as long as the planning it repeats)."""
+        self.controller.close()  # its helper process
         self.controller = self._new_controller()
         rows = self.store.inputs()
         pending = [r for r in rows if not r.applied]
