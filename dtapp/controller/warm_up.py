@@ -17,9 +17,15 @@ from .controller import Controller
 
 
 def warm_up(map_scenario: Scenario, config: ControllerConfig) -> None:
-    """Plan two crossing throwaway roundtrips on a throwaway controller, so that the kernels
-    are compiled (or loaded from Taichi's cache) before the service says it is ready, not
-    during an operator's first call."""
+    """Plan throwaway roundtrips on a throwaway controller, so that the kernels are compiled
+    (or loaded from Taichi's cache) before the service says it is ready, not during an
+    operator's first call.
+
+    Two batches: the first plans one roundtrip in an empty airspace (the search without
+    traffic), the second two more, one crossing it, against it as an approved flight (the
+    search with traffic). In one batch planned by hub, each roundtrip would be planned
+    alone, and the search with traffic, the larger kernel, would compile during the first
+    real batch that meets an approved flight."""
     free = np.argwhere(~map_scenario.obstacle_mask)
     if len(free) < 4:
         return
@@ -34,4 +40,5 @@ def warm_up(map_scenario: Scenario, config: ControllerConfig) -> None:
         if hub != there
     ]  # fmt: skip
     with contextlib.suppress(DtappError):  # an odd map: the first real call compiles
-        controller.submit_batch(requests)
+        controller.submit_batch(requests[:1])
+        controller.submit_batch(requests[1:])
