@@ -46,38 +46,9 @@ def fleet_segments(paths: Sequence[UavPath], rows: Sequence[int], voxel_size: fl
     )
 
 
-def boxes(segments: Segments, reach: float = 0.0) -> NDArray[np.float64]:
-    """``(m, 8)`` one space-time box per UAV of ``segments`` (by row), each grown by
-    ``reach`` metres: ``x y z`` low, ``x y z`` high, first and last instant."""
-    if len(segments) == 0:
-        return np.zeros((0, 8))
-    order = np.argsort(segments.uav, kind="stable")
-    starts = np.flatnonzero(np.r_[True, np.diff(segments.uav[order]) != 0])
-    lo = np.minimum(segments.p0, segments.p1)[order]
-    hi = np.maximum(segments.p0, segments.p1)[order]
-    return np.column_stack(
-        [
-            np.minimum.reduceat(lo, starts) - reach,
-            np.maximum.reduceat(hi, starts) + reach,
-            np.minimum.reduceat(segments.t0[order], starts),
-            np.maximum.reduceat(segments.t1[order], starts),
-        ]
-    )
-
-
-def meets_boxes(
-    lo: NDArray[np.float64],
-    hi: NDArray[np.float64],
-    t0: NDArray[np.float64],
-    t1: NDArray[np.float64],
-    others: NDArray[np.float64],
-) -> NDArray[np.bool_]:
-    """Which of ``n`` boxes (corners ``lo`` and ``hi``, ``(n, 3)``, on ``[t0, t1]``) overlap
-    one of ``others`` (as :func:`boxes` gives) in space and time (closed intervals)."""
-    hit = np.zeros(len(t0), np.bool_)
-    for other in others:  # one pass per box of ``others`` (a batch's few new UAVs)
-        meets = (t1 >= other[6]) & (t0 <= other[7])
-        for k in range(3):
-            meets &= (hi[:, k] >= other[k]) & (lo[:, k] <= other[3 + k])
-        hit |= meets
-    return hit
+def segment_boxes(segments: Segments, reach: float = 0.0) -> NDArray[np.float64]:
+    """``(n, 8)`` one space-time box per segment, grown by ``reach`` metres: ``x y z`` low,
+    ``x y z`` high, first and last instant."""
+    lo = np.minimum(segments.p0, segments.p1) - reach
+    hi = np.maximum(segments.p0, segments.p1) + reach
+    return np.column_stack([lo, hi, segments.t0, segments.t1])

@@ -295,6 +295,51 @@ class TrafficIndex:
             p1=self.seg_p1[k].copy(),
         )
 
+    def hard_near(self, boxes: NDArray[np.float64], after: float) -> Segments:
+        """The hard rows' living segments listed in a grid cell and time bucket that one of
+        ``boxes`` covers (``(m, 8)`` space-time boxes as :func:`~dtapp.segments.segment_boxes`
+        gives, already grown by whatever reach the caller needs), less those that end at
+        or before ``after``: each once, rows ascending and each row's in time order, as
+        inserted. Every hard segment whose box meets one of ``boxes`` is among them (a
+        segment is listed in every cell and bucket its box covers); a few more may be."""
+        g = self.grid
+        first, last = self._buckets
+        if len(boxes) == 0 or first > last:
+            return Segments.empty()
+        ranges = np.column_stack(
+            [
+                np.floor(boxes[:, 6] / g.bucket),
+                np.floor(boxes[:, 7] / g.bucket),
+                np.floor(boxes[:, 0] / g.cell),
+                np.floor(boxes[:, 3] / g.cell),
+                np.floor(boxes[:, 1] / g.cell),
+                np.floor(boxes[:, 4] / g.cell),
+            ]
+        )
+        ranges = np.clip(ranges, -CELL_LIMIT, CELL_LIMIT).astype(np.int32)
+        ranges[:, 0] = np.maximum(ranges[:, 0], first)
+        ranges[:, 1] = np.minimum(ranges[:, 1], last)
+        ranges = np.ascontiguousarray(ranges[ranges[:, 0] <= ranges[:, 1]])
+        gather = _kernels().gather_ranges
+        while True:
+            found = int(
+                gather(self.seg_f, self.seg_i, self.ent, self.head, self.radius, self._found,
+                       len(self._found), g.mask, ranges, len(ranges))
+            )  # fmt: skip
+            if found <= len(self._found):
+                break
+            self._found = np.zeros(2 * found, np.int32)
+        k = np.unique(self._found[:found])
+        k = k[(self.seg_i[k, 1] == ALIVE_HARD) & (self.seg_f[k, 1] > after)]
+        k = k[np.lexsort((self.seg_f[k, 0], self.seg_i[k, 0]))]
+        return Segments(
+            uav=self.seg_i[k, 0].copy(),
+            t0=self.seg_f[k, 0].copy(),
+            t1=self.seg_f[k, 1].copy(),
+            p0=self.seg_f[k, 2:5].copy(),
+            p1=self.seg_p1[k].copy(),
+        )
+
     def arrays(self) -> tuple[Any, ...]:
         """The arrays a search kernel takes, in the order of
         :class:`~dtapp.kernels.traffic_queries.Query`."""
@@ -316,6 +361,7 @@ def _grown(a: NDArray[Any], size: int) -> NDArray[Any]:
 class _Kernels:
     link: Any
     gather: Any
+    gather_ranges: Any
 
 
 @functools.cache
@@ -358,4 +404,25 @@ def _kernels() -> _Kernels:
             fn.walk(q, tb_lo, tb_hi, x_lo, x_hi, y_lo, y_hi, fn.gather, st)
         return n
 
-    return _Kernels(link=compile_kernel(link, "kernel"), gather=compile_kernel(gather, "kernel"))
+    def gather_ranges(
+        seg_f: F64_2, seg_i: I32_2, ent: I32_2, head: I32_1, radius: F64_1, out: I32_1, cap: int,
+        mask: int, ranges: I32_2, m: int,
+    ) -> int:  # fmt: skip
+        # gather's listing over each of the m ranges (first and last time bucket, x cells,
+        # y cells) in turn: a segment once per range it is listed in
+        n = 0
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            pr = ti.Vector([0.0, 0.0, ti.cast(mask, ti.f64), 0.0, 0.0])
+            q = ti.static(Query(seg_f, seg_i, ent, head, radius, out, out, out, pr, -1, 0.0))
+            st = ti.static(Gathered(out, cap, n))
+            for i in range(m):
+                fn.walk(q, ranges[i, 0], ranges[i, 1], ranges[i, 2], ranges[i, 3], ranges[i, 4],
+                        ranges[i, 5], fn.gather, st)  # fmt: skip
+        return n
+
+    return _Kernels(
+        link=compile_kernel(link, "kernel"),
+        gather=compile_kernel(gather, "kernel"),
+        gather_ranges=compile_kernel(gather_ranges, "kernel"),
+    )

@@ -180,19 +180,26 @@ def test_an_nfz_that_leaves_no_way_out_makes_the_flight_contingent() -> None:
     assert report.valid and any("contingent 'a'" in w for w in report.warnings)
 
 
-def test_a_delivery_an_approved_handover_blocks_is_rejected_before_any_search() -> None:
+@pytest.mark.parametrize("initial", ["sequential", "by-hub"])
+def test_a_delivery_an_approved_handover_blocks_is_rejected_before_any_search(
+    initial: str,
+) -> None:
     # a hands over at (6, 1, 0) for 300 s; b's delivery is 1 m from it, inside their
-    # separation (1.2 m), and b's deadline falls inside a's handover
+    # separation (1.2 m), and b's deadline falls inside a's handover; c, filed with b from
+    # another hub, is not blocked
     the_map = _map(shape=(12, 3, 1))
+    config = ControllerConfig(initial=initial)
     events = [
         _request(0.5, "a", (0, 0, 0), (6, 1, 0), radius=0.6, wait=300.0),
         _request(12.0, "b", (11, 2, 0), (6, 2, 0), radius=0.6, t_init=13.0, deadline=60.0),
+        _request(12.0, "c", (11, 0, 0), (9, 0, 0), radius=0.2, t_init=13.0),
     ]
-    controller, rows = _run(the_map, events)
+    controller, rows = _run(the_map, events, config)
     refusal = _one(rows, "b", "rejected")
     assert refusal["reason"].startswith("its delivery is not clear of the approved flights")
-    alone, _ = _run(the_map, events[:1])
-    assert controller.counts["expanded"] == alone.counts["expanded"]  # b cost no search
+    _one(rows, "c", "accepted")
+    without_b, _ = _run(the_map, [e for e in events if e["uav"]["id"] != "b"], config)
+    assert controller.counts["expanded"] == without_b.counts["expanded"]  # b cost no search
 
 
 def test_a_flight_two_zones_cut_is_contingent_for_both() -> None:
@@ -329,7 +336,9 @@ def test_the_slot_table_grows_and_reuses_its_slots() -> None:
     live.free(3)
     assert live.index.rows() == {0, 2, 4} and 1 not in live.paths
     assert live.take(one.fleet) == 1  # the lowest free slot first
-    assert len(live.segments(after=1.5)) == 3 and len(live.segments(after=2.0)) == 0
+    everywhere = np.array([[-1e3, -1e3, -1e3, 1e3, 1e3, 1e3, 0.0, 10.0]])
+    assert len(live.index.hard_near(everywhere, after=1.5)) == 3
+    assert len(live.index.hard_near(everywhere, after=2.0)) == 0
     assert the_map.grid.shape == (12, 3, 1)
 
 
@@ -366,7 +375,7 @@ def test_the_approved_segments_a_batch_index_leaves_out_meet_none_of_its_paths()
     from dtapp.controller.traffic import LiveTraffic
     from dtapp.kernels.conflicts import Segments, find_conflicts
     from dtapp.model import UavPath
-    from dtapp.segments import boxes, fleet_segments
+    from dtapp.segments import fleet_segments, segment_boxes
 
     rng = np.random.default_rng(5)
     one = parse_scenario(b.scenario([b.uav("x", (0, 0, 0), (1, 0, 0))], shape=(2, 1, 1)))
@@ -408,8 +417,8 @@ def test_the_approved_segments_a_batch_index_leaves_out_meet_none_of_its_paths()
             if c in rows
         }
 
-    whole = live.segments(after=0.0)
-    kept = live.segments(after=0.0, near=boxes(planned, 2 * 1.5 + 0.5 + 1e-6))
+    whole = live.index.segments()
+    kept = live.index.hard_near(segment_boxes(planned, 2 * 1.5 + 0.5 + 1e-6), after=0.0)
     assert 0 < len(kept) < len(whole) // 2
     pairs = planned_pairs(whole)
     assert (50, 63) in {(a, c) for a, c, _ in pairs}

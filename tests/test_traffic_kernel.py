@@ -235,3 +235,45 @@ def test_near_finds_every_segment_within_reach_as_inserted() -> None:
             i = int(np.flatnonzero(mine.t0 == a)[0])
             assert b == mine.t1[i]
             assert np.array_equal(p0, mine.p0[i]) and np.array_equal(p1, mine.p1[i])
+
+
+def test_hard_near_finds_every_hard_segment_whose_box_meets_a_box() -> None:
+    rng = np.random.default_rng(12)
+    index = TrafficIndex(np.full(40, 0.5), 0.5)
+    for row in range(40):
+        n = int(rng.integers(1, 30))
+        t = np.cumsum(rng.uniform(0.1, 3.0, n + 1)) + rng.uniform(0, 200)
+        p = np.cumsum(rng.uniform(-2, 2, (n + 1, 3)), axis=0) + rng.uniform(0, 60, 3)
+        segments = Segments(np.full(n, row, np.int32), t[:-1], t[1:], p[:-1], p[1:])
+        index.insert(row, segments, hard=row % 2 == 0)
+    for row in range(0, 40, 5):
+        index.remove(row)  # dead segments are never found
+    living = index.segments()
+    hard = np.isin(living.uav, sorted(index.hard_rows()))
+    lo, hi = np.minimum(living.p0, living.p1), np.maximum(living.p0, living.p1)
+    for _ in range(30):
+        m = int(rng.integers(1, 20))
+        corner = rng.uniform(0, 60, (m, 3))
+        start = rng.uniform(0, 250, m)
+        boxes = np.column_stack(
+            [corner, corner + rng.uniform(0, 6, (m, 3)), start, start + rng.uniform(0, 10, m)]
+        )
+        after = float(rng.uniform(0, 150))
+        got = index.hard_near(boxes, after)
+        found = list(zip(got.uav.tolist(), got.t0.tolist(), strict=True))
+        assert found == sorted(set(found))  # each once, rows ascending, each in time order
+        meets = np.zeros(len(living), bool)
+        for box in boxes:
+            meets |= (
+                np.all(hi >= box[0:3], axis=1)
+                & np.all(lo <= box[3:6], axis=1)
+                & (living.t1 >= box[6])
+                & (living.t0 <= box[7])
+            )
+        wanted = meets & hard & (living.t1 > after)
+        want = set(zip(living.uav[wanted].tolist(), living.t0[wanted].tolist(), strict=True))
+        assert want <= set(found)
+        assert np.all(np.isin(got.uav, sorted(index.hard_rows())) & (got.t1 > after))
+        for u, a, p1 in zip(got.uav, got.t0, got.p1, strict=True):  # as inserted
+            k = np.flatnonzero((living.uav == u) & (living.t0 == a))[0]
+            assert np.array_equal(p1, living.p1[k])

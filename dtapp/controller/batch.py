@@ -15,7 +15,8 @@ through each hub's group apart and then merged (:mod:`dtapp.controller.initial`)
 helper process can plan some of the groups.
 
 A new UAV whose delivery the approved flights block, from its earliest arrival to its
-deadline, is rejected before any search (:func:`_reject_blocked`).
+deadline, is rejected before any search (:mod:`dtapp.controller.blocked`; by hub, as its
+group's planning begins).
 
 When the repair's iteration cap is reached with pairs left, new UAVs are rejected until
 none is left, one at a time, the one in the most pairs first (a pair with an approved
@@ -36,9 +37,7 @@ import numpy as np
 from dtapp.formats.tolerances import SEPARATION_TOL
 from dtapp.kernels.conflicts import ConflictIndex, ConflictPairs, Segments
 from dtapp.model import Fleet, UavPath
-from dtapp.search.goal_windows import first_clear, goal_blocks
-from dtapp.search.legs import LegRequest, heuristic_time
-from dtapp.segments import boxes, fleet_segments
+from dtapp.segments import fleet_segments, segment_boxes
 from dtapp.solve.bookkeeping import collision_graph
 from dtapp.solve.free_flights import FreeFlights
 from dtapp.solve.handover_clashes import handover_clashes
@@ -47,6 +46,7 @@ from dtapp.solve.priority import SHARED_HUB_LOAD
 from dtapp.solve.repair import repair
 from dtapp.solve.run import Run, Silent
 
+from .blocked import reject_blocked
 from .context import PlanningContext
 from .initial import plan_by_hub
 from .traffic import LiveTraffic
@@ -55,10 +55,6 @@ if TYPE_CHECKING:
     from .helper import PlanningHelper
 
 UNSETTLED = "no conflict-free path was found against the approved flights and its batch"
-BLOCKED = (
-    "its delivery is not clear of the approved flights for its handover at any time from its "
-    "earliest arrival to its deadline"
-)
 TOO_LATE = "decided after its deadline"
 
 
@@ -115,7 +111,8 @@ def plan_batch(
         deadline = float(fleet.deadline[row])
         if not math.isnan(deadline) and deadline <= float(fleet.t_init[row]):
             run.rejected[row] = TOO_LATE
-    _reject_blocked(run, slots)
+    if initial_plan != "by-hub":  # by hub: as each group's planning begins
+        reject_blocked(run, run.order)
     _reject_clashes(ctx, run, slots, new)
     if initial_plan == "by-hub":
         plan_by_hub(run, config.solver == "pp", ctx, slots, helper)
@@ -127,6 +124,7 @@ def plan_batch(
     initial = len(pairs)
     iterations = 0
     movable = set(slots)
+    moved = False
     if config.solver != "pp":
         free = FreeFlights(run)
         cap = config.max_iterations if config.max_iterations is not None else 0
@@ -151,6 +149,12 @@ def plan_batch(
             pairs, accepted = repair(run, index, pairs, chosen, run.order)
             if accepted:
                 index = _index(run, live, d, vs)
+                moved = True
+        if moved:
+            # the repair counted a moved path against the index of the paths before it,
+            # whose approved segments are those near the old paths; the index of the
+            # paths as they are checks the moved ones against every approved flight
+            pairs = index.pairs()
     _settle(run, pairs, movable)
     result = BatchResult(
         slots=dict(enumerate(slots)),
@@ -185,15 +189,19 @@ def _order(fleet: Fleet, slots: list[int], priority: str) -> list[int]:
 
 def _index(run: Run, live: LiveTraffic, d: float, voxel_size: float) -> ConflictIndex:
     """The conflict index of the batch's current paths and of the approved segments (after
-    ``d``) that come within any separation of one of them: a segment whose box is farther
-    from every new path's box, or flies at other times, can conflict with none of them.
-    Most of a busy day's approved traffic is left out, and the index's cost follows the
-    segments it holds."""
+    ``d``) that come within any separation of one of their segments: an approved segment
+    whose box is farther from every new segment's box, or flies at other times, can
+    conflict with none of them. The approved ones are gathered from the traffic's hash grid
+    (:meth:`~dtapp.kernels.traffic.TrafficIndex.hard_near`), around each new segment: a
+    busy day's paths have hundreds of segments each, and the box of a whole path would take
+    in some 170 times as many approved segments as its own segments' boxes (120,000
+    against 700 in a service run's last batches), each one costing the index its cells
+    and pairs."""
     rows = sorted(run.paths)
     planned = fleet_segments([run.paths[r] for r in rows], rows, voxel_size)
     fleet = run.scenario.fleet
     reach = 2.0 * float(fleet.radius.max(initial=0.0)) + run.scenario.safety_buffer
-    fixed = live.segments(after=d, near=boxes(planned, reach + SEPARATION_TOL))
+    fixed = live.index.hard_near(segment_boxes(planned, reach + SEPARATION_TOL), after=d)
     both = Segments(
         np.concatenate([fixed.uav, planned.uav]),
         np.concatenate([fixed.t0, planned.t0]),
@@ -231,40 +239,6 @@ def _settle(run: Run, pairs: ConflictPairs, movable: set[int]) -> None:
         del run.paths[worst]
         run.rejected[worst] = UNSETTLED
         left = [(a, b) for a, b in left if worst not in (a, b)]
-
-
-def _reject_blocked(run: Run, slots: list[int]) -> None:
-    """Reject each new UAV whose delivery the approved flights block from its earliest
-    possible arrival to its deadline (before any new UAV is in the traffic, so only approved
-    flights count). A conflict-free arrival must fall outside the goal's blocked times
-    (:mod:`dtapp.search.goal_windows`: a necessary condition, a lower bound, never a guess),
-    so none exists; the leg search would prove as much only after exhausting every
-    conflict-free state up to the deadline."""
-    fleet, vs = run.scenario.fleet, run.scenario.grid.voxel_size
-    for row in run.order:
-        deadline = float(fleet.deadline[row])
-        if row in run.rejected or math.isnan(deadline):
-            continue
-        hub, delivery = _cell(fleet.hub[row]), _cell(fleet.delivery[row])
-        speed, t_init = float(fleet.speed[row]), float(fleet.t_init[row])
-        request = LegRequest(
-            start=hub,
-            goal=delivery,
-            depart=t_init,
-            speed=speed,
-            exempt=(hub, delivery),
-            latest_arrival=deadline,
-            on_ground=True,
-            radius=float(fleet.radius[row]),
-            goal_wait=0.0 if bool(fleet.outbound[row]) else float(fleet.wait[row]),
-        )
-        earliest = t_init + heuristic_time(np.array(hub), np.array(delivery), "octile", vs, speed)
-        if first_clear(goal_blocks(run.soft, vs, request, row), earliest) > deadline:
-            run.rejected[row] = BLOCKED
-
-
-def _cell(c: np.ndarray) -> tuple[int, int, int]:
-    return (int(c[0]), int(c[1]), int(c[2]))
 
 
 def _reject_clashes(ctx: PlanningContext, run: Run, slots: list[int], new: list[Fleet]) -> None:

@@ -31,6 +31,8 @@ from dtapp.model import Fleet, UavPath
 from dtapp.segments import fleet_segments, path_segments
 from dtapp.solve.run import Run, Silent
 
+from .blocked import reject_blocked
+
 if TYPE_CHECKING:
     from .context import PlanningContext
     from .helper import PlanningHelper
@@ -64,8 +66,11 @@ def hub_groups(fleet: Fleet, rows: list[int]) -> list[list[int]]:
 
 def plan_group(run: Run, rows: list[int], hard: bool) -> GroupPlan:
     """Plan ``rows`` in order, each against the traffic and the rows before it, and take
-    them out of ``run`` again (paths, counts, rejections, soft rows)."""
+    them out of ``run`` again (paths, counts, rejections, soft rows). First, while only the
+    approved flights are in the traffic, reject those whose delivery they block
+    (:mod:`dtapp.controller.blocked`), so that the helper shares that work too."""
     before = run.expanded
+    reject_blocked(run, rows)
     run.plan_rows(rows, Silent(), hard)
     outcomes = {}
     for row in rows:

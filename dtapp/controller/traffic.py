@@ -21,13 +21,10 @@ import heapq
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from dtapp.kernels.box_overlap import meets_boxes_kernel
-from dtapp.kernels.conflicts import Segments
 from dtapp.kernels.traffic import TrafficIndex
 from dtapp.model import Fleet, UavPath
-from dtapp.segments import boxes, path_segments
+from dtapp.segments import path_segments
 
 INITIAL_CAPACITY = 512
 COLUMNS = (
@@ -54,7 +51,6 @@ class LiveTraffic:
         self.voxel_size = float(voxel_size)
         self.paths: dict[int, UavPath] = {}
         """The approved path of each slot that has one."""
-        self._segments: dict[int, Segments] = {}
         self.journal: list[tuple[Any, ...]] | None = None
         """When a list, every change of the table is appended to it (:func:`apply`), for a
         copy in another process (:mod:`dtapp.controller.helper`) to make the same."""
@@ -72,8 +68,6 @@ class LiveTraffic:
         self.deadline = np.full(capacity, np.nan)
         self.endurance = np.full(capacity, np.nan)
         self.outbound = np.zeros(capacity, np.bool_)
-        self._box = np.full((capacity, 8), np.nan)
-        """Each slot's path as one space-time box (:func:`~dtapp.segments.boxes`; NaN: none)."""
         self.index = TrafficIndex(self.radius, self.safety_buffer)
         self._free = list(range(capacity))
 
@@ -105,14 +99,11 @@ class LiveTraffic:
         self._put(slot, path, indexed)
 
     def _put(self, slot: int, path: UavPath, indexed: bool = False) -> None:
-        segments = path_segments(path, slot, self.voxel_size)
         self.paths[slot] = path
-        self._segments[slot] = segments
-        self._box[slot] = boxes(segments)[0] if len(segments) else np.nan
         if indexed:
             self.index.set_hard(slot)
         else:
-            self.index.insert(slot, segments, hard=True)
+            self.index.insert(slot, path_segments(path, slot, self.voxel_size), hard=True)
 
     def clear(self, slot: int) -> None:
         """Slot ``slot``'s path out of the traffic (the slot stays taken)."""
@@ -122,8 +113,6 @@ class LiveTraffic:
 
     def _clear(self, slot: int) -> None:
         self.paths.pop(slot, None)
-        self._segments.pop(slot, None)
-        self._box[slot] = np.nan
         self.index.remove(slot)
 
     def free(self, slot: int) -> None:
@@ -150,28 +139,6 @@ class LiveTraffic:
             outbound=self.outbound,
         )
 
-    def segments(self, after: float, near: NDArray[np.float64] | None = None) -> Segments:
-        """Every path's segments that end after ``after``, labelled with their slots; with
-        ``near`` (boxes as :func:`~dtapp.segments.boxes` gives), only the segments whose
-        box overlaps one of them (the paths' own boxes are tested first)."""
-        slots = sorted(self._segments)
-        if near is not None:
-            box = self._box
-            hit = meets_boxes_kernel(box[:, 0:3], box[:, 3:6], box[:, 6], box[:, 7], near)
-            slots = [s for s in slots if hit[s]]
-        parts = [self._segments[s] for s in slots if len(self._segments[s])]
-        if not parts:
-            return Segments.empty()
-        uav = np.concatenate([p.uav for p in parts])
-        t0 = np.concatenate([p.t0 for p in parts])
-        t1 = np.concatenate([p.t1 for p in parts])
-        p0 = np.concatenate([p.p0 for p in parts])
-        p1 = np.concatenate([p.p1 for p in parts])
-        keep = t1 > after
-        if near is not None:
-            keep &= meets_boxes_kernel(np.minimum(p0, p1), np.maximum(p0, p1), t0, t1, near)
-        return Segments(uav[keep], t0[keep], t1[keep], p0[keep], p1[keep])
-
     def _grow(self) -> None:
         old = {name: getattr(self, name) for name in COLUMNS}
         ids, paths = self.ids, dict(self.paths)
@@ -181,7 +148,7 @@ class LiveTraffic:
         for name, values in old.items():
             getattr(self, name)[:n] = values
         self._free = list(range(n, 2 * n))
-        self.paths, self._segments = {}, {}
+        self.paths = {}
         for slot, path in sorted(paths.items()):
             self._put(slot, path)  # not journaled: a copy grows by itself
 
