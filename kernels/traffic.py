@@ -112,6 +112,17 @@ class TrafficIndex:
         """First and last time bucket any segment inserted since the last compaction lists."""
         self._found = np.zeros(1024, np.int32)
 
+    def resize_rows(self, radius: NDArray[np.float64]) -> None:
+        """Take ``radius`` as the rows' radii from now on: at least as many rows as before,
+        the first ones as they were (a fleet table that grew). The segments stay where they
+        are; only the per-row arrays grow."""
+        if len(radius) < len(self.radius):
+            raise ValueError(f"resize_rows: {len(radius)} rows, fewer than {len(self.radius)}")
+        self.radius = np.ascontiguousarray(radius, np.float64)
+        mark = np.zeros(max(1, len(self.radius)), np.int32)
+        mark[: len(self.mark)] = self.mark
+        self.mark = mark
+
     @property
     def max_radius(self) -> float:
         return float(self.radius.max()) if len(self.radius) else 0.0

@@ -330,7 +330,8 @@ def test_the_slot_table_grows_and_reuses_its_slots() -> None:
     for slot in slots:
         live.put(slot, path)
     assert slots == [0, 1, 2, 3, 4] and live.capacity == 8
-    assert live.index.rows() == set(slots)
+    assert live.index.rows() == set(slots) == live.index.hard_rows()
+    assert live.index.radius is live.radius and len(live.index.mark) == 8  # one column
     assert list(live.radius[:5]) == [0.7] * 5 and live.fleet().ids[:5] == ("x",) * 5
     live.free(1)
     live.free(3)

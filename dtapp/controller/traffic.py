@@ -6,7 +6,7 @@ plans its new UAVs in free slots of that same table and index, so nothing is reb
 batch: a flight's segments go in once, when it is approved (or replanned), and out once,
 when it lands or is cancelled. Free slots are reused lowest first, so the table's size
 follows the traffic in the air, not the day's length. When every slot is taken the
-capacity doubles and the index is rebuilt once.
+capacity doubles; the index keeps its segments and takes the longer columns.
 
 Approved paths are *hard* rows of the index: a leg search never takes a move that meets
 one, so a search in dense traffic explores only the conflict-free states instead of
@@ -57,8 +57,13 @@ class LiveTraffic:
         self._allocate(capacity)
 
     def _allocate(self, capacity: int) -> None:
+        self._columns(capacity)
+        self.ids = [""] * capacity
+        self.index = TrafficIndex(self.radius, self.safety_buffer)
+        self._free = list(range(capacity))
+
+    def _columns(self, capacity: int) -> None:
         self.capacity = capacity
-        self.ids: list[str] = [""] * capacity
         self.hub = np.zeros((capacity, 3), np.int64)
         self.delivery = np.ones((capacity, 3), np.int64)
         self.t_init = np.full(capacity, np.inf)
@@ -68,8 +73,6 @@ class LiveTraffic:
         self.deadline = np.full(capacity, np.nan)
         self.endurance = np.full(capacity, np.nan)
         self.outbound = np.zeros(capacity, np.bool_)
-        self.index = TrafficIndex(self.radius, self.safety_buffer)
-        self._free = list(range(capacity))
 
     def take(self, uav: Fleet, t_init: float | None = None) -> int:
         """A free slot for the one-row fleet ``uav`` (planned from ``t_init`` if given)."""
@@ -140,17 +143,17 @@ class LiveTraffic:
         )
 
     def _grow(self) -> None:
+        """Twice the slots (every one is taken). The index keeps its segments and only
+        takes the longer radius column: inserting a busy airspace's paths again would stall
+        the batch that grows it (0.42 s for 1,019 paths, growing to 2,048 slots)."""
         old = {name: getattr(self, name) for name in COLUMNS}
-        ids, paths = self.ids, dict(self.paths)
         n = self.capacity
-        self._allocate(2 * n)
-        self.ids[:n] = ids
+        self._columns(2 * n)
         for name, values in old.items():
             getattr(self, name)[:n] = values
-        self._free = list(range(n, 2 * n))
-        self.paths = {}
-        for slot, path in sorted(paths.items()):
-            self._put(slot, path)  # not journaled: a copy grows by itself
+        self.ids += [""] * n
+        self.index.resize_rows(self.radius)
+        self._free = list(range(n, 2 * n))  # not journaled: a copy grows by itself
 
     def apply(self, change: tuple[Any, ...]) -> None:
         """Make one change of another table's :attr:`journal` (its ``put`` as a hard row of
