@@ -57,7 +57,7 @@ def test_a_stream_through_the_server_decides_as_the_replay_in_process(
     local = tmp_path / "local"
     # the service's own cap and initial plan, as its docs tell a replay to take
     assert main(["replay", str(the_map), str(events), "--out", str(local),
-                 "--batch-window", "0", "--hubs", str(hubs), "--max-expansions", "5000",
+                 "--batch-window", "0", "--hubs", str(hubs), "--max-expansions", "2500",
                  "--initial-plan", "by-hub", "--quiet"]) == 0  # fmt: skip
     server = Server(tmp_path, extra=("--hubs", str(hubs))).start()
     try:
@@ -124,5 +124,5 @@ def test_the_service_caps_its_searches_lower_than_the_replay() -> None:
     parser = build_parser()
     serve = parser.parse_args(["serve", "map.json", "--db", "x.sqlite"])
     replay = parser.parse_args(["replay", "map.json", "day.jsonl", "--out", "out"])
-    assert serve.max_expansions == MAX_EXPANSIONS == 5_000
+    assert serve.max_expansions == MAX_EXPANSIONS == 2_500
     assert replay.max_expansions == 100_000

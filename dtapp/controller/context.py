@@ -32,7 +32,7 @@ a fifth fewer expansions."""
 def window_expansions(max_expansions: int) -> int:
     """The cap of each take-off window's try: :data:`WINDOW_EXPANSIONS`, and at most a third
     of the full search's cap, so that the three tries that may come before the full search
-    cost no more than it can (the service's cap of 5,000 gives 1,666; the replay's 100,000
+    cost no more than it can (the service's cap of 2,500 gives 833; the replay's 100,000
     keeps 20,000). Of 781 take-off window tries that found a path in two service runs, 5 took
     more than 10,000 expansions; 86 others stopped at 20,000, a sixth of the planning time."""
     return max(1, min(WINDOW_EXPANSIONS, max_expansions // 3))

@@ -21,13 +21,14 @@ DEFAULT_WINDOW = 0.2
 decided as one batch."""
 
 
-MAX_EXPANSIONS = 5_000
+MAX_EXPANSIONS = 2_500
 """The service's default cap of a leg search (``dtapp replay``'s is 100,000). A call has a
-latency goal of 1 s, and a batch of 32 calls shares it. On the load benchmark's city
-(docs/service.md, "Under load"; 2-core AMD EPYC), the searches that went on past 5,000
-expansions were mostly those of requests rejected in the end: replaying one saturated run's
-1,632 requests in process, a cap of 5,000 accepted more of them than 30,000 did, in about
-two thirds of the time (the figures are in docs/service.md). A rejected request's tries
+latency goal of 1 s, and a batch of calls shares it. On the load benchmark's city
+(docs/service.md, "Under load"; 2-core AMD EPYC), the searches that went on past a few
+thousand expansions were mostly those of requests rejected in the end, and in the densest
+traffic an expansion costs ten times its mean: replaying a saturated run's 3,360 requests in
+process, a cap of 2,500 accepted 2,353 of them in 141 s, 5,000 2,312 in 168 s (and earlier,
+5,000 accepted more than 30,000, in two thirds of the time). A rejected request's tries
 cost their caps, and a path that needs a long search is likely a long detour or wait that
 crowds the airspace of the requests after it."""
 INITIAL_PLAN = "by-hub"
