@@ -29,10 +29,12 @@ import os
 import secrets
 import shutil
 import socket
+import sqlite3
 import subprocess
 import sys
 import tempfile
 import time
+from contextlib import closing
 from pathlib import Path
 from typing import Any
 
@@ -144,7 +146,14 @@ def main() -> int:
         if args.keep:
             keep = Path(args.keep)
             keep.mkdir(parents=True, exist_ok=True)
-            for name in ("db.sqlite", "map.json", "pool.jsonl", "hubs.json", "server.log"):
+            # through SQLite, so that the copy holds what the write-ahead log still has
+            (keep / "db.sqlite").unlink(missing_ok=True)
+            with (
+                closing(sqlite3.connect(work / "db.sqlite")) as db,
+                closing(sqlite3.connect(keep / "db.sqlite")) as copy,
+            ):
+                db.backup(copy)
+            for name in ("map.json", "pool.jsonl", "hubs.json", "server.log"):
                 shutil.copy2(work / name, keep / name)
     solution = airspace["solution"]
     record: dict[str, Any] = {

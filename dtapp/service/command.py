@@ -26,8 +26,8 @@ MAX_EXPANSIONS = 2_500
 latency goal of 1 s, and a batch of calls shares it. On the load benchmark's city
 (docs/service.md, "Under load"; 2-core AMD EPYC), the searches that went on past a few
 thousand expansions were mostly those of requests rejected in the end, and in the densest
-traffic an expansion costs ten times its mean: replaying a saturated run's 3,360 requests in
-process, a cap of 2,500 accepted 2,353 of them in 141 s, 5,000 2,312 in 168 s (and earlier,
+traffic an expansion costs ten times its mean: replaying a saturated run's requests in
+process, a cap of 2,500 accepted 2,353 of 3,264 in 141 s, 5,000 2,312 in 168 s (and earlier,
 5,000 accepted more than 30,000, in two thirds of the time). A rejected request's tries
 cost their caps, and a path that needs a long search is likely a long detour or wait that
 crowds the airspace of the requests after it."""
