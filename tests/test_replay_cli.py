@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from tests import builders as b
 from tests.controller_rules import check_rules
 from tests.test_cli import dtapp, write
@@ -118,23 +120,33 @@ def test_a_bad_line_exits_2_naming_it_and_writes_nothing(tmp_path: Path) -> None
     assert done.returncode == 2 and "--solver" in done.stderr
 
 
-def test_an_interrupted_replay_keeps_what_it_decided(tmp_path: Path) -> None:
-    # long enough that it is still running 3 s after its first decision on a fast machine
+@pytest.mark.parametrize("initial", ["sequential", "by-hub"])
+def test_an_interrupted_replay_keeps_what_it_decided(tmp_path: Path, initial: str) -> None:
+    # long enough that it is still running 3 s after its first decision on a fast machine;
+    # by hub, with the helper process, which goes with it
     events = _day(tmp_path, "day.jsonl", "--requests", "2000", "--hours", "1", "--seed", "5")
     out = tmp_path / "out"
     env = dict(os.environ, DTAPP_DISABLE_PLUGIN_AUTOLOAD="1")
     proc = subprocess.Popen(
         [sys.executable, "-m", "dtapp.cli", "replay", str(_map(tmp_path)), str(events),
-         "--out", str(out), "--quiet"],
+         "--out", str(out), "--quiet", "--initial-plan", initial],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (out.exists() and list(out.glob(".decisions*"))):
         time.sleep(0.2)
     time.sleep(3.0)
+    children = _children(proc.pid)
+    helpers = [pid for pid in children if b"spawn_main" in _cmdline(pid)]
+    assert len(helpers) == (1 if initial == "by-hub" else 0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    gone = time.monotonic() + 30
+    while time.monotonic() < gone and any(_alive(pid) for pid in children):
+        time.sleep(0.2)
+    assert not any(_alive(pid) for pid in children)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] is True
     decisions = (out / "decisions.jsonl").read_text().splitlines()
@@ -144,3 +156,24 @@ def test_an_interrupted_replay_keeps_what_it_decided(tmp_path: Path) -> None:
     )
     assert check.returncode == 0, check.stdout
     assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+
+
+def _children(pid: int) -> list[int]:
+    """The processes ``pid`` started (Linux's ``/proc``), a helper among them."""
+    found: list[int] = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found += [int(c) for c in (task / "children").read_text().split()]
+    return found
+
+
+def _cmdline(pid: int) -> bytes:
+    return Path(f"/proc/{pid}/cmdline").read_bytes()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    return state != "Z"  # a zombie has exited; its new parent reaps it
