@@ -286,16 +286,7 @@ class TrafficIndex:
         if math.isfinite(before):
             last = min(last, int(np.clip(math.floor(before / g.bucket), -CELL_LIMIT, CELL_LIMIT)))
         x_lo, y_lo, x_hi, y_hi = (int(c) for c in cells)
-        gather = _kernels().gather
-        while True:
-            found = int(
-                gather(self.seg_f, self.seg_i, self.ent, self.head, self.radius, self._found,
-                       len(self._found), g.mask, first, last, x_lo, x_hi, y_lo, y_hi)
-            )  # fmt: skip
-            if found <= len(self._found):
-                break
-            self._found = np.zeros(2 * found, np.int32)
-        k = np.sort(self._found[:found])
+        k = self._gather(np.array([[first, last, x_lo, x_hi, y_lo, y_hi]], np.int32))
         if math.isfinite(before):
             k = k[self.seg_f[k, 0] <= before]
         return Segments(
@@ -330,17 +321,7 @@ class TrafficIndex:
         ranges = np.clip(ranges, -CELL_LIMIT, CELL_LIMIT).astype(np.int32)
         ranges[:, 0] = np.maximum(ranges[:, 0], first)
         ranges[:, 1] = np.minimum(ranges[:, 1], last)
-        ranges = np.ascontiguousarray(ranges[ranges[:, 0] <= ranges[:, 1]])
-        gather = _kernels().gather_ranges
-        while True:
-            found = int(
-                gather(self.seg_f, self.seg_i, self.ent, self.head, self.radius, self._found,
-                       len(self._found), g.mask, ranges, len(ranges))
-            )  # fmt: skip
-            if found <= len(self._found):
-                break
-            self._found = np.zeros(2 * found, np.int32)
-        k = np.unique(self._found[:found])
+        k = self._gather(np.ascontiguousarray(ranges[ranges[:, 0] <= ranges[:, 1]]))
         k = k[(self.seg_i[k, 1] == ALIVE_HARD) & (self.seg_f[k, 1] > after)]
         k = k[np.lexsort((self.seg_f[k, 0], self.seg_i[k, 0]))]
         return Segments(
@@ -350,6 +331,19 @@ class TrafficIndex:
             p0=self.seg_f[k, 2:5].copy(),
             p1=self.seg_p1[k].copy(),
         )
+
+    def _gather(self, ranges: NDArray[np.int32]) -> NDArray[np.int32]:
+        """The pool indices of the living segments listed in any of ``ranges`` (rows of
+        first and last time bucket, x cell and y cell), each once, ascending."""
+        gather = _kernels().gather
+        while True:
+            found = int(
+                gather(self.seg_f, self.seg_i, self.ent, self.head, self.radius, self._found,
+                       len(self._found), self.grid.mask, ranges, len(ranges))
+            )  # fmt: skip
+            if found <= len(self._found):
+                return np.unique(self._found[:found])
+            self._found = np.zeros(2 * found, np.int32)
 
     def arrays(self) -> tuple[Any, ...]:
         """The arrays a search kernel takes, in the order of
@@ -372,7 +366,6 @@ def _grown(a: NDArray[Any], size: int) -> NDArray[Any]:
 class _Kernels:
     link: Any
     gather: Any
-    gather_ranges: Any
 
 
 @functools.cache
@@ -402,25 +395,11 @@ def _kernels() -> _Kernels:
 
     def gather(
         seg_f: F64_2, seg_i: I32_2, ent: I32_2, head: I32_1, radius: F64_1, out: I32_1, cap: int,
-        mask: int, tb_lo: int, tb_hi: int, x_lo: int, x_hi: int, y_lo: int, y_hi: int,
-    ) -> int:  # fmt: skip
-        # the living segments listed in cells [x_lo, x_hi] x [y_lo, y_hi] of time buckets
-        # [tb_lo, tb_hi], each once; the first cap into out, the count returned
-        n = 0
-        ti.loop_config(serialize=True)
-        for _ in range(1):
-            pr = ti.Vector([0.0, 0.0, ti.cast(mask, ti.f64), 0.0, 0.0])
-            q = ti.static(Query(seg_f, seg_i, ent, head, radius, out, out, out, pr, -1, 0.0))
-            st = ti.static(Gathered(out, cap, n))
-            fn.walk(q, tb_lo, tb_hi, x_lo, x_hi, y_lo, y_hi, fn.gather, st)
-        return n
-
-    def gather_ranges(
-        seg_f: F64_2, seg_i: I32_2, ent: I32_2, head: I32_1, radius: F64_1, out: I32_1, cap: int,
         mask: int, ranges: I32_2, m: int,
     ) -> int:  # fmt: skip
-        # gather's listing over each of the m ranges (first and last time bucket, x cells,
-        # y cells) in turn: a segment once per range it is listed in
+        # the living segments listed in each of the m ranges (first and last time bucket,
+        # first and last x cell, first and last y cell) in turn, once per range they are
+        # listed in; the first cap into out, the count returned
         n = 0
         ti.loop_config(serialize=True)
         for _ in range(1):
@@ -435,5 +414,4 @@ def _kernels() -> _Kernels:
     return _Kernels(
         link=compile_kernel(link, "kernel"),
         gather=compile_kernel(gather, "kernel"),
-        gather_ranges=compile_kernel(gather_ranges, "kernel"),
     )
